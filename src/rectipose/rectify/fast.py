@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 import os
 import threading
+import warnings
 import weakref
 from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
@@ -43,8 +44,10 @@ _OK_ONE = np.full(1, OK, dtype="<U2")
 
 #: Postures per thread task.
 CHUNK = 16384
-#: Batches smaller than twice this run in the calling thread.
+#: Batches smaller than twice this run in the calling thread (and never in a generated kernel).
 SERIAL_BELOW = 2048
+#: Batches at least this large compile a kernel generated for their linkage, if it is not compiled yet.
+SPECIALISE_MIN_ROWS = 100_000
 
 _UNSET = object()
 _kernels: Any = _UNSET
@@ -113,6 +116,7 @@ class _Description(NamedTuple):
     point_index: dict[str, int]
     default_lengths: np.ndarray
     point_arrays: dict[tuple[int, ...], np.ndarray]
+    generated: dict[tuple, Any]
 
 
 def _describe(linkage: Any) -> _Description:
@@ -143,6 +147,7 @@ def _describe(linkage: Any) -> _Description:
         point_index={name: i for i, name in enumerate(linkage.point_names)},
         default_lengths=np.ascontiguousarray(linkage.lengths, dtype=np.float64).reshape(1, -1),
         point_arrays={},
+        generated={},
     )
     _descriptions[linkage] = desc
     return desc
@@ -426,6 +431,74 @@ def _kernel_args(kernels: Any, prep: _Prepared, method: str, dim: int, max_iter:
     return kernels.exact_rows, middle + shared
 
 
+class _Pending(NamedTuple):
+    """A generated kernel's source, not loaded yet, and whether Numba's cache on disk has it compiled."""
+
+    source: str
+    compiled: bool
+
+
+def _specialised_args(linkage: Any, prep: _Prepared, method: str, max_iter: int, tol: Any) -> tuple | None:
+    """The kernel generated for this linkage and its arguments, or ``None`` (the generic kernel runs).
+
+    Used where the batch is large (``SPECIALISE_MIN_ROWS``) or the kernel is
+    already compiled (in this process or in the on-disk cache);
+    ``RECTIPOSE_SPECIALISE=0`` turns it off, ``=1`` uses it for every call.
+    """
+    mode = os.environ.get("RECTIPOSE_SPECIALISE", "auto")
+    if mode == "0":
+        return None
+    cov = prep.cov
+    dof = linkage.dof
+    if method == "paper":
+        diagonal = cov.diagonal
+    else:
+        rank = cov.factor.shape[1]
+        rows = cov.factor_nonzeros[0]
+        diagonal = cov.factor_diagonal and rank == dof and np.array_equal(rows, np.arange(dof))
+        if rank != dof or linkage.dim * prep.point_idx.shape[0] >= rank:
+            return None
+    points = tuple(int(j) for j in prep.point_idx)
+    key = (method, points, linkage.dim, bool(diagonal))
+    gen = prep.desc.generated
+    entry = gen.get(key)
+    if not callable(entry):
+        if entry is None and key in gen:  # its kernel could not be written before
+            return None
+        from . import _codegen
+
+        if entry is None:
+            write = _codegen.paper_source if method == "paper" else _codegen.exact_source
+            source = write(linkage, points, linkage.dim, bool(diagonal))
+            entry = gen[key] = _Pending(source, _codegen.compiled(source))
+        if not entry.compiled and mode != "1" and prep.theta0.shape[0] < SPECIALISE_MIN_ROWS:
+            return None
+        try:
+            module = _codegen.load(entry.source)
+        except OSError as exc:  # no writable cache directory: the generic kernel does the work
+            warnings.warn(
+                f"rectipose: cannot write generated kernels ({exc}); using the generic kernel", stacklevel=3
+            )
+            gen[key] = None
+            return None
+        entry = gen[key] = module.rows
+    tol_user = -1.0 if tol is None else float(tol)
+    if method == "paper":
+        middle: tuple = (tol_user, RELATIVE_TOL, KKT_TOL, cov.cov, *cov.white_nonzeros, max_iter)
+    else:
+        middle = (tol_user, RELATIVE_TOL, KKT_TOL, cov.factor, *cov.white_nonzeros, max_iter)
+    return entry, middle
+
+
+def _subset(prep: _Prepared, rows: np.ndarray) -> _Prepared:
+    """The prepared call restricted to ``rows``."""
+    return prep._replace(
+        theta0=prep.theta0[rows],
+        targets=prep.targets[rows] if prep.targets.shape[0] > 1 else prep.targets,
+        lens=prep.lens[rows] if prep.lens.shape[0] > 1 else prep.lens,
+    )
+
+
 def _solve(kernels, linkage, prep, theta, target, cov, point, lengths, method, max_iter, tol, strict):
     n = prep.theta0.shape[0]
     dof, dim = linkage.dof, linkage.dim
@@ -435,8 +508,22 @@ def _solve(kernels, linkage, prep, theta, target, cov, point, lengths, method, m
     res_out = np.empty(n)
     dist_out = np.empty(n)
     state = np.empty(n, dtype=np.int8)
+    outs = (th_out, pts_out, it_out, res_out, dist_out, state)
     kernel, middle = _kernel_args(kernels, prep, method, dim, max_iter, tol)
-    _run(kernel, prep, middle, (th_out, pts_out, it_out, res_out, dist_out, state))
+    special = None if n < SERIAL_BELOW else _specialised_args(linkage, prep, method, max_iter, tol)
+    generic_rows = n
+    if special is None:
+        _run(kernel, prep, middle, outs)
+    else:
+        # the generated kernel takes the common path; the generic one finishes the rest
+        _run(*special[:1], prep, special[1], outs)
+        rest = np.flatnonzero(state)
+        generic_rows = rest.size
+        if rest.size:
+            sub = tuple(out[rest] for out in outs)
+            _run(kernel, _subset(prep, rest), middle, sub)
+            for out, part in zip(outs, sub):
+                out[rest] = part
     converged = state == 0
     hard = np.flatnonzero(state) if (state[0] if n == 1 else state.any()) else _NO_ROWS
     width = 2
@@ -474,7 +561,13 @@ def _solve(kernels, linkage, prep, theta, target, cov, point, lengths, method, m
         status=status.reshape(batch),
         method=method,
         prediction=prep.theta0.reshape(batch + (dof,)),
-        _extra=_LazyExtra(build, backend="numba", fallback_rows=int(hard.size)),
+        _extra=_LazyExtra(
+            build,
+            backend="numba",
+            kernel="generic" if special is None else "generated",
+            generic_rows=int(generic_rows),
+            fallback_rows=int(hard.size),
+        ),
     )
     if strict:
         raise_if_failed(res)

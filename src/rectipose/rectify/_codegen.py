@@ -1,0 +1,923 @@
+"""Straight-line kernels generated for one linkage: the fast path's fast path.
+
+The generic kernels of :mod:`._kernels` read the linkage description at run
+time, so every intermediate quantity of a posture (rotation, points, axes,
+Jacobian, Gram matrix) goes through memory between loops. For a linkage
+seen in a call, this module writes the same computation out as Python
+source: forward kinematics, Jacobian and update unrolled over the angles,
+with the linkage's constant offsets, directions and axes folded in (terms
+that are exactly zero dropped, factors that are exactly one elided). One
+posture's computation is then straight-line code on local variables, and the
+loop over the postures of a block (``LANES`` at a time) is one loop that
+LLVM turns into SIMD code with the intermediates in registers.
+
+The generated module is written to a cache directory (``RECTIPOSE_CACHE_DIR``,
+else ``$XDG_CACHE_HOME/rectipose`` or ``~/.cache/rectipose``, else a
+temporary directory), named by the hash of its source, and imported from
+there, so Numba caches its machine code next to it: a linkage's kernels
+compile once per machine, not once per process.
+
+A generated kernel follows the generic kernel's decisions exactly (same
+margins, same hand-over rules). It handles the common path only; a posture
+it cannot finish there (any decision too close to call, a failure, an
+exact-method step that needs the line search to backtrack) gets state 1 and
+is passed on to the generic kernel, which finishes it or hands it to NumPy.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import os
+import re
+import sys
+import tempfile
+import threading
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: Postures per block of a generated kernel.
+LANES = 8
+
+_lock = threading.Lock()
+_modules: dict[str, Any] = {}
+
+Value = "float | str"
+
+
+class _Emitter:
+    """Writes assignments of simplified scalar expressions (constants folded, zero terms dropped)."""
+
+    def __init__(self, prefix: str) -> None:
+        self.lines: list[str] = []
+        self.prefix = prefix
+        self.count = 0
+
+    def let(self, expr: str) -> str:
+        name = f"{self.prefix}{self.count}"
+        self.count += 1
+        self.lines.append(f"{name} = {expr}")
+        return name
+
+    def name(self, name: str, value: Any) -> str:
+        """Bind ``value`` to ``name`` (a variable the caller reads later)."""
+        self.lines.append(f"{name} = {_lit(value)}")
+        return name
+
+    def mul(self, a: Any, b: Any) -> Any:
+        if isinstance(a, float) and isinstance(b, float):
+            return a * b
+        if isinstance(b, float):
+            a, b = b, a
+        if isinstance(a, float):
+            if a == 0.0:
+                return 0.0
+            if a == 1.0:
+                return b
+            if a == -1.0:
+                return self.let(f"-{b}")
+        return self.let(f"{_lit(a)} * {_lit(b)}")
+
+    def add(self, a: Any, b: Any) -> Any:
+        if isinstance(a, float) and isinstance(b, float):
+            return a + b
+        if isinstance(a, float) and a == 0.0:
+            return b
+        if isinstance(b, float) and b == 0.0:
+            return a
+        return self.let(f"{_lit(a)} + {_lit(b)}")
+
+    def sub(self, a: Any, b: Any) -> Any:
+        if isinstance(a, float) and isinstance(b, float):
+            return a - b
+        if isinstance(b, float) and b == 0.0:
+            return a
+        if isinstance(a, float) and a == 0.0:
+            return self.let(f"-{_lit(b)}")
+        return self.let(f"{_lit(a)} - {_lit(b)}")
+
+    def dot(self, xs: list[Any], ys: list[Any]) -> Any:
+        """``sum x_i y_i`` left to right (zero terms dropped)."""
+        total: Any = 0.0
+        for x, y in zip(xs, ys):
+            total = self.add(total, self.mul(x, y))
+        return total
+
+
+def _lit(value: Any) -> str:
+    if isinstance(value, float):
+        return f"({value!r})"
+    return value
+
+
+# ---------------------------------------------------------------------------- kinematics
+
+
+def _chain(em: _Emitter, linkage: Any, tag: str = "") -> tuple[list, list]:
+    """Emit forward kinematics: points ``P[i]`` (3 values each) and world axes ``W[k]``.
+
+    The angle ``k``'s sine and cosine are the variables ``s{tag}{k}``,
+    ``c{tag}{k}`` (bound by the caller); segment ``i``'s length is ``ln{i}``.
+    """
+    R: list[list[Any]] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    P: list[list[Any]] = [[0.0, 0.0, 0.0]]
+    W: list[list[Any]] = []
+    axes = np.asarray(linkage.axes_local, dtype=float).reshape(-1, 3)
+    seg_of = np.asarray(linkage.dof_segment)
+    for i in range(linkage.n_segments):
+        if linkage.has_offset[i]:
+            off = np.asarray(linkage.offsets[i], dtype=float)
+            R = [[em.dot(R[r], [float(off[t, col]) for t in range(3)]) for col in range(3)] for r in range(3)]
+        for k in np.flatnonzero(seg_of == i):
+            a = [float(v) for v in axes[k]]
+            W.append([em.dot(R[r], a) for r in range(3)])
+            s, c = f"s{tag}{k}", f"c{tag}{k}"
+            code = _axis_code(a)
+            if code is not None:
+                ax, sign = code
+                u, v = [(1, 2), (2, 0), (0, 1)][ax]
+                sg = s if sign > 0 else em.let(f"-{s}")
+                for r in range(3):
+                    x, y = R[r][u], R[r][v]
+                    R[r][u] = em.add(em.mul(c, x), em.mul(sg, y))
+                    R[r][v] = em.sub(em.mul(c, y), em.mul(sg, x))
+            else:
+                x, y, z = a
+                t = em.let(f"1.0 - {c}")
+                u = (x, y, z)
+
+                def ttt(i: int, j: int, t=t, u=u) -> Any:  # (1 - c) u_i u_j, rounded as the generic kernel
+                    return em.mul(em.mul(t, u[i]), u[j])
+
+                rot = [
+                    [em.add(c, ttt(0, 0)), em.add(em.mul(s, -z), ttt(0, 1)), em.add(em.mul(s, y), ttt(0, 2))],
+                    [em.add(em.mul(s, z), ttt(1, 0)), em.add(c, ttt(1, 1)), em.add(em.mul(s, -x), ttt(1, 2))],
+                    [em.add(em.mul(s, -y), ttt(2, 0)), em.add(em.mul(s, x), ttt(2, 1)), em.add(c, ttt(2, 2))],
+                ]
+                R = [[em.dot(R[r], [rot[q][col] for q in range(3)]) for col in range(3)] for r in range(3)]
+        d = [float(v) for v in linkage.directions[i]]
+        ln = f"ln{i}"
+        P.append([em.add(P[i][r], em.mul(ln, em.dot(R[r], d))) for r in range(3)])
+    return P, W
+
+
+def _evaluate(em: _Emitter, linkage: Any, theta: list[str], points: tuple[int, ...], dim: int, tag: str):
+    """Emit the sines and cosines of ``theta``, the chain, the constraint rows and the miss.
+
+    Returns ``(P, W, c, miss, big)``: points, world axes, constraint values
+    ``c[r]`` (``r = q * dim + x``), the name of ``|c|`` and a condition that
+    every angle is small enough for the polynomial sine.
+    """
+    for k, t in enumerate(theta):
+        em.lines.append(f"s{tag}{k}, c{tag}{k} = _sincos({t})")
+    P, W = _chain(em, linkage, tag)
+    c = [em.sub(P[j][x], f"TG[{q * dim + x}, b]") for q, j in enumerate(points) for x in range(dim)]
+    sq: Any = 0.0
+    for v in c:
+        sq = em.add(sq, em.mul(v, v))
+    miss = em.let(f"math.sqrt({_lit(sq)})")
+    big = " and ".join(f"abs({t}) < _BIG_ANGLE" for t in theta)
+    return P, W, c, miss, big
+
+
+def _axis_code(axis: list[float]) -> tuple[int, int] | None:
+    for i in range(3):
+        unit = [0.0, 0.0, 0.0]
+        unit[i] = 1.0
+        if axis == unit:
+            return i, 1
+        unit[i] = -1.0
+        if axis == unit:
+            return i, -1
+    return None
+
+
+def _cross(em: _Emitter, w: list, d: list) -> list:
+    return [
+        em.sub(em.mul(w[1], d[2]), em.mul(w[2], d[1])),
+        em.sub(em.mul(w[2], d[0]), em.mul(w[0], d[2])),
+        em.sub(em.mul(w[0], d[1]), em.mul(w[1], d[0])),
+    ]
+
+
+def _jacobian(em: _Emitter, linkage: Any, P: list, W: list, points: tuple[int, ...], dim: int):
+    """Constraint rows' Jacobian ``J[r][k]`` (``r = q * dim + x``) and the points' 3-D columns.
+
+    Returns ``(J, cols)`` with ``cols[q][k]`` the 3 values of ``d P_j / d theta_k``
+    for constrained point ``q`` (zero where angle ``k`` does not move it).
+    """
+    seg_of = np.asarray(linkage.dof_segment)
+    rows: list[list[Any]] = []
+    columns = []
+    for j in points:
+        cols = []
+        for k in range(linkage.dof):
+            i = int(seg_of[k])
+            if i >= j:
+                cols.append([0.0, 0.0, 0.0])
+            else:
+                lever = [em.sub(P[j][x], P[i][x]) for x in range(3)]
+                cols.append(_cross(em, W[k], lever))
+        columns.append(cols)
+        for x in range(dim):
+            rows.append([cols[k][x] for k in range(linkage.dof)])
+    return rows, columns
+
+
+# ---------------------------------------------------------------------------- small linear algebra
+
+
+def _cholesky(em: _Emitter, A: list, m: int) -> tuple[list, list, list]:
+    """Cholesky of the lower triangle ``A[i][j]`` (``_kernels._cholesky``).
+
+    Returns ``L`` (reciprocals on the diagonal), the pivots and the names of
+    the pivot-positive flags.
+    """
+    L: list[list[Any]] = [[0.0] * m for _ in range(m)]
+    pivots, flags = [], []
+    for j in range(m):
+        acc = A[j][j]
+        for k in range(j):
+            acc = em.sub(acc, em.mul(L[j][k], L[j][k]))
+        piv = em.let(_lit(acc)) if isinstance(acc, float) else acc
+        pivots.append(piv)
+        flags.append(em.let(f"{piv} > 0.0"))
+        L[j][j] = em.let(f"1.0 / math.sqrt({piv} if {piv} > 0.0 else 1.0)")
+        for i in range(j + 1, m):
+            acc = A[i][j]
+            for k in range(j):
+                acc = em.sub(acc, em.mul(L[i][k], L[j][k]))
+            L[i][j] = em.mul(acc, L[j][j])
+    return L, pivots, flags
+
+
+def _rcond_bound(em: _Emitter, A: list, L: list, pivots: list, m: int, paper: bool) -> str:
+    """Lower bound on the reciprocal condition number of ``A``, as the generic kernels compute it.
+
+    ``_kernels._rcond_bound`` (from the reciprocal pivots ``L[i][i]``), or
+    with ``paper`` and two or three rows the closed forms of
+    ``_kernels._paper_step2`` and ``_paper_step3`` (from the pivots).
+    """
+    tr: Any = 0.0
+    for i in range(m):
+        tr = em.add(tr, A[i][i])
+    inv = em.let(f"1.0 / {_lit(tr)} if {_lit(tr)} > 0.0 else 0.0")
+    if paper and m == 3:
+        return em.let(f"4.0 * ({pivots[0]} * {inv}) * ({pivots[1]} * {inv}) * ({pivots[2]} * {inv})")
+    if paper and m == 2:
+        return em.let(f"({pivots[0]} * {inv}) * ({pivots[1]} * {inv})")
+    prod: Any = 1.0
+    for i in range(m):
+        r = L[i][i]
+        prod = em.let(f"{_lit(prod)} * ({inv} / ({r} * {r}))")
+    for _ in range(m - 1):
+        prod = em.let(f"{prod} * {float(m - 1)!r}")
+    return prod
+
+
+def _chol_solve(em: _Emitter, L: list, rhs: list, m: int) -> list:
+    """Solve ``L L^T y = rhs``."""
+    u: list[Any] = []
+    for i in range(m):
+        acc = rhs[i]
+        for k in range(i):
+            acc = em.sub(acc, em.mul(L[i][k], u[k]))
+        u.append(em.mul(acc, L[i][i]))
+    y: list[Any] = [0.0] * m
+    for i in range(m - 1, -1, -1):
+        acc = u[i]
+        for k in range(i + 1, m):
+            acc = em.sub(acc, em.mul(L[k][i], y[k]))
+        y[i] = em.mul(acc, L[i][i])
+    return y
+
+
+# ---------------------------------------------------------------------------- the kernels' frame
+
+_TEMPLATE = '''\
+"""Generated by rectipose.rectify._codegen ({method} method; do not edit)."""
+import math
+import numpy as np
+from numba import njit
+from rectipose.rectify._kernels import (
+    _sincos, ACTIVE, DONE, HARD, _BIG_ANGLE, _TOL_MARGIN, _ABS_MARGIN, _SAFE_RCOND, _KKT_MARGIN,
+    _MERIT_MARGIN, _SLOPE_MARGIN, _CONVEX_MARGIN, _FAST_MAX_ITER, _CONTRACTION, _ARMIJO, _CONVEX_EIG,
+)
+
+L = {lanes}
+
+
+@njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False)
+def rows(theta0, targets, lens, tol_user, rel_tol, kkt_tol, mat, w_row, w_col, w_val, max_iter,
+         th_out, pts_out, it_out, res_out, dist_out, state_out):
+    n = theta0.shape[0]
+    per_t = targets.shape[0] > 1
+    per_l = lens.shape[0] > 1
+{mat_loads}
+    # every quantity of the block's lanes in one array, at offsets known when compiling (row * L + lane),
+    # so that LLVM sees every dependence between the loop's loads and stores and vectorises the lanes
+    S = np.zeros({n_rows} * L)
+    for start in range(0, n, L):
+        nb = min(L, n - start)
+        for b in range(nb):
+            r = start + b
+            st = ACTIVE
+            sc = 0.0
+            for k in range({dof}):
+                v = theta0[r, k]
+                S[({TH0} + k) * L + b] = v
+                S[({TH} + k) * L + b] = v
+                st = st if v - v == 0.0 else HARD
+            for k in range({rank}):
+                S[({Z} + k) * L + b] = 0.0
+            for k in range({m}):
+                v = targets[r if per_t else 0, k]
+                S[({TG} + k) * L + b] = v
+                st = st if v - v == 0.0 else HARD
+            for k in range({nseg}):
+                v = lens[r if per_l else 0, k]
+                S[({LN} + k) * L + b] = v
+                sc += v
+                st = st if v - v == 0.0 else HARD
+            sc = sc if sc > 0.0 else 1.0
+            S[{SC} * L + b] = sc
+            S[{TOL} * L + b] = tol_user if tol_user > 0.0 else rel_tol * sc
+            S[{ST} * L + b] = st
+            S[{IT} * L + b] = 0.0
+            S[{MU} * L + b] = 0.0
+            S[{MP} * L + b] = 0.0
+        for b in range(nb):
+{first}
+        for _pass in range(_FAST_MAX_ITER + 1):
+            count = 0
+            for b in range(nb):
+                count += 1 if S[{ST} * L + b] == ACTIVE else 0
+            if count == 0:
+                break
+            for b in range(nb):
+{body}
+        for b in range(nb):
+            r = start + b
+            for k in range({dof}):
+                th_out[r, k] = S[({TH} + k) * L + b]
+            for p in range({npts}):
+                for x in range({dim}):
+                    pts_out[r, p, x] = S[({PT} + p * {dim} + x) * L + b]
+            it_out[r] = np.int64(S[{IT} * L + b])
+            res_out[r] = S[{MS} * L + b]
+            state_out[r] = 0 if S[{ST} * L + b] == DONE else 1
+        for b in range(nb):
+            S[{DS} * L + b] = 0.0
+            S[{DA} * L + b] = 0.0
+        cur = -1
+        for e in range(w_row.shape[0]):
+            if w_row[e] != cur:
+                for b in range(nb):
+                    S[{DS} * L + b] += S[{DA} * L + b] * S[{DA} * L + b]
+                    S[{DA} * L + b] = 0.0
+                cur = w_row[e]
+            w = w_val[e]
+            kk = w_col[e]
+            for b in range(nb):
+                S[{DA} * L + b] += w * (S[({TH} + kk) * L + b] - S[({TH0} + kk) * L + b])
+        for b in range(nb):
+            dist_out[start + b] = math.sqrt(S[{DS} * L + b] + S[{DA} * L + b] * S[{DA} * L + b])
+'''
+
+_VECTORS = ("TH0", "TH", "Z", "TG", "LN", "PT", "EV")
+_SCALARS = ("TOL", "SC", "ST", "IT", "MU", "MP", "MS", "DS", "DA")
+_VECTOR_REF = re.compile(r"\b(" + "|".join(_VECTORS) + r")\[(\d+), b\]")
+_SCALAR_REF = re.compile(r"\b(" + "|".join(_SCALARS) + r")\[b\]")
+
+
+def _layout(dof: int, rank: int, m: int, nseg: int, n_points: int, n_spill: int) -> dict[str, int]:
+    """Rows of the lane workspace ``S``."""
+    sizes = {"TH0": dof, "TH": dof, "Z": rank, "TG": m, "LN": nseg, "PT": n_points, "EV": n_spill}
+    sizes.update({name: 1 for name in _SCALARS})
+    rows, at = {}, 0
+    for name, size in sizes.items():
+        rows[name] = at
+        at += size
+    rows["n_rows"] = at
+    return rows
+
+
+def _locate(lines: list[str], rows: dict[str, int]) -> list[str]:
+    """``TH[3, b]``, ``ST[b]``, ... as elements of the workspace ``S``."""
+    out = []
+    for line in lines:
+        line = _VECTOR_REF.sub(lambda mt: f"S[{(rows[mt.group(1)] + int(mt.group(2))) * LANES} + b]", line)
+        line = _SCALAR_REF.sub(lambda mt: f"S[{rows[mt.group(1)] * LANES} + b]", line)
+        out.append(line)
+    return out
+
+
+def _indent(lines: list[str], depth: int) -> str:
+    pad = "    " * depth
+    return "\n".join(pad + line for line in lines)
+
+
+class _Spill:
+    """Values carried from one pass to the next through the ``EV`` array (constants stay constants)."""
+
+    def __init__(self) -> None:
+        self.layout: list[list[Any]] = []
+
+    def store(self, em: _Emitter, groups: list[list[Any]]) -> None:
+        """Emit the stores of ``groups`` (lists of values); the layout must be the same every time."""
+        slot = 0
+        layout = []
+        for group in groups:
+            shape = []
+            for value in group:
+                if isinstance(value, str):
+                    em.lines.append(f"EV[{slot}, b] = {value}")
+                    shape.append(slot)
+                    slot += 1
+                else:
+                    shape.append(value)
+            layout.append(shape)
+        if self.layout and self.layout != layout:
+            raise AssertionError("spilled values differ between evaluations")
+        self.layout = layout
+
+    def load(self, em: _Emitter) -> list[list[Any]]:
+        return [[em.let(f"EV[{v}, b]") if isinstance(v, int) else v for v in group] for group in self.layout]
+
+    @property
+    def size(self) -> int:
+        return max(1, sum(isinstance(v, int) for group in self.layout for v in group))
+
+
+def _source(method: str, linkage: Any, dim: int, m: int, rank: int, mat_loads: list[str], first, body) -> str:
+    nseg = linkage.n_segments
+    lines, n_spill = body
+    rows = _layout(linkage.dof, rank, m, nseg, (nseg + 1) * dim, n_spill)
+    return _TEMPLATE.format(
+        method=method,
+        lanes=LANES,
+        dof=linkage.dof,
+        rank=rank,
+        m=m,
+        nseg=nseg,
+        npts=nseg + 1,
+        dim=dim,
+        mat_loads=_indent(mat_loads, 1),
+        first=_indent(_locate(first, rows), 3),
+        body=_indent(_locate(lines, rows), 4),
+        **rows,
+    )
+
+
+def _lane_inputs(em: _Emitter, linkage: Any) -> None:
+    for i in range(linkage.n_segments):
+        em.lines.append(f"ln{i} = LN[{i}, b]")
+    em.lines += ["st = ST[b]", "it = IT[b]", "mu = MU[b]", "tol = TOL[b]", "sc = SC[b]"]
+
+
+def _write_point_outputs(em: _Emitter, P: list, dim: int, cond: str | None) -> None:
+    for p, point in enumerate(P):
+        for x in range(dim):
+            v = _lit(point[x])
+            row = p * dim + x
+            em.lines.append(
+                f"PT[{row}, b] = {v}" if cond is None else f"PT[{row}, b] = {v} if {cond} else PT[{row}, b]"
+            )
+
+
+# ---------------------------------------------------------------------------- the paper kernel
+
+
+def _paper_evaluation(
+    em: _Emitter, linkage: Any, theta: list[str], points, dim: int, tag: str, spill: _Spill
+):
+    """Evaluate, decide (``_kernels._decide_miss``) and spill ``J``, ``c``.
+
+    Reads ``st``, ``it`` and ``MP[b]`` (the previous miss); writes the lane's
+    outputs (angles, points, miss) and state.
+    """
+    P, W, c, miss, big = _evaluate(em, linkage, theta, points, dim, tag)
+    J, _ = _jacobian(em, linkage, P, W, points, dim)
+    em.lines += [
+        f"miss = {miss}",
+        "near = abs(miss - tol) <= _TOL_MARGIN * tol + _ABS_MARGIN * sc",
+        "done = miss <= tol",
+        f"bad = not (miss <= 1.7976931348623157e308) or not ({big})",
+        "last = (it >= max_iter) or (it >= _FAST_MAX_ITER)",
+        "wander = (it > 0.0) and not (miss <= _CONTRACTION * MP[b])",
+        "new = HARD if near else (DONE if done else (HARD if (bad or last or wander) else ACTIVE))",
+        "st = new if st == ACTIVE else st",
+        "MP[b] = miss",
+        "MS[b] = miss",
+        "ST[b] = st",
+        "IT[b] = it",
+    ]
+    for k, t in enumerate(theta):
+        em.lines.append(f"TH[{k}, b] = {t}")
+    _write_point_outputs(em, P, dim, None)
+    spill.store(em, [[v for row in J for v in row], list(c)])
+
+
+def paper_source(linkage: Any, points: tuple[int, ...], dim: int, diagonal: bool) -> str:
+    """Source of the generated paper kernel for ``linkage`` (constrained ``points``, ``dim``).
+
+    A pass of a lane is one update of the generic kernel followed by the
+    evaluation at the new angles (forward kinematics, Jacobian, the decision);
+    the Jacobian and constraint values are carried to the next pass, so the
+    pass that finds the last lane of a block converged does no update.
+    """
+    dof = linkage.dof
+    m = len(points) * dim
+    spill = _Spill()
+    first = _Emitter("f")
+    _lane_inputs(first, linkage)
+    _paper_evaluation(first, linkage, [first.let(f"TH[{k}, b]") for k in range(dof)], points, dim, "", spill)
+
+    em = _Emitter("v")
+    _lane_inputs(em, linkage)
+    flat, c = spill.load(em)
+    J = [flat[r * dof : (r + 1) * dof] for r in range(m)]
+    if diagonal:
+        JS = [[em.mul(J[r][k], f"cv{k}_{k}") for k in range(dof)] for r in range(m)]
+    else:
+        col = [[f"cv{ll}_{k}" for ll in range(dof)] for k in range(dof)]
+        JS = [[em.dot(J[r], col[k]) for k in range(dof)] for r in range(m)]
+    A = [[em.dot(JS[r], J[s]) if s <= r else 0.0 for s in range(m)] for r in range(m)]
+    Lc, pivots, flags = _cholesky(em, A, m)
+    bound = _rcond_bound(em, A, Lc, pivots, m, paper=True)
+    y = _chol_solve(em, Lc, [em.sub(0.0, v) if isinstance(v, str) else -v for v in c], m)
+    em.lines += [
+        "act = st == ACTIVE",
+        f"go = act and ({' and '.join(flags)}) and ({bound} > _SAFE_RCOND)",
+        "st = HARD if act and not go else st",
+        "it = it + (1.0 if go else 0.0)",
+    ]
+    theta = []
+    for k in range(dof):
+        d = em.dot([JS[r][k] for r in range(m)], y)
+        theta.append(em.let(f"TH[{k}, b] + {_lit(d)} if go else TH[{k}, b]"))
+    _paper_evaluation(em, linkage, theta, points, dim, "", spill)
+    if diagonal:
+        cov_loads = [f"cv{k}_{k} = mat[{k}, {k}]" for k in range(dof)]
+    else:
+        cov_loads = [f"cv{ll}_{k} = mat[{ll}, {k}]" for ll in range(dof) for k in range(dof)]
+    return _source("paper", linkage, dim, m, dof, cov_loads, first.lines, (em.lines, spill.size))
+
+
+# ---------------------------------------------------------------------------- the exact kernel
+
+
+def _norm(em: _Emitter, xs: list) -> str:
+    sq: Any = 0.0
+    for v in xs:
+        sq = em.add(sq, em.mul(v, v))
+    return em.let(f"math.sqrt({_lit(sq)})")
+
+
+def _forward_subst(em: _Emitter, L: list, rhs: list, m: int) -> list:
+    u: list[Any] = []
+    for i in range(m):
+        acc = rhs[i]
+        for k in range(i):
+            acc = em.sub(acc, em.mul(L[i][k], u[k]))
+        u.append(em.mul(acc, L[i][i]))
+    return u
+
+
+def _back_subst(em: _Emitter, L: list, rhs: list, m: int) -> list:
+    y: list[Any] = [0.0] * m
+    for i in range(m - 1, -1, -1):
+        acc = rhs[i]
+        for k in range(i + 1, m):
+            acc = em.sub(acc, em.mul(L[k][i], y[k]))
+        y[i] = em.mul(acc, L[i][i])
+    return y
+
+
+def _theta(em: _Emitter, dof: int, z: list, diagonal: bool) -> list[str]:
+    """``theta~ + L z`` (``L`` diagonal: ``lf{k}``; dense: ``lf{k}_{s}``), as ``_kernels._theta_of``."""
+    out = []
+    for k in range(dof):
+        if diagonal:
+            lz = em.mul(f"lf{k}", z[k])
+        else:
+            lz = em.dot([f"lf{k}_{s}" for s in range(len(z))], z)
+        out.append(em.let(f"TH0[{k}, b] + {_lit(lz)}"))
+    return out
+
+
+def _whitened(em: _Emitter, J: list, dof: int, diagonal: bool) -> list:
+    """``G = J L`` (``_kernels._whiten``)."""
+    if diagonal:
+        return [[em.mul(row[s], f"lf{s}") for s in range(dof)] for row in J]
+    return [[em.dot(row, [f"lf{k}_{s}" for k in range(dof)]) for s in range(dof)] for row in J]
+
+
+def _exact_values(em: _Emitter, linkage: Any, z: list, points, dim: int, diagonal: bool) -> dict:
+    """Emit the evaluation at ``z``: angles, chain, Jacobian, ``G``, Gram factor, multiplier, stationarity."""
+    dof = linkage.dof
+    m = len(points) * dim
+    th = _theta(em, dof, z, diagonal)
+    P, W, c, miss, big = _evaluate(em, linkage, th, points, dim, "e")
+    J, cols = _jacobian(em, linkage, P, W, points, dim)
+    G = _whitened(em, J, dof, diagonal)
+    A = [[em.dot(G[r], G[s]) if s <= r else 0.0 for s in range(m)] for r in range(m)]
+    GL, pivots, flags = _cholesky(em, A, m)
+    bound = _rcond_bound(em, A, GL, pivots, m, paper=False)
+    lam = [em.sub(0.0, v) for v in _chol_solve(em, GL, [em.dot(G[r], z) for r in range(m)], m)]
+    V = [em.add(z[t], em.dot([G[r][t] for r in range(m)], lam)) for t in range(dof)]
+    finite_g: Any = 0.0
+    for r in range(m):
+        for t in range(dof):
+            if isinstance(G[r][t], str):
+                finite_g = em.add(finite_g, em.sub(G[r][t], G[r][t]))
+    return {
+        "z": z, "theta": th, "P": P, "W": W, "cols": cols, "c": c, "miss": miss, "big": big,
+        "GL": GL, "flags": flags, "bound": bound, "lam": lam, "stat": _norm(em, V), "zn": _norm(em, z),
+        "finite_g": finite_g,
+    }  # fmt: skip
+
+
+def _exact_decision(em: _Emitter, ev: dict, dim: int, m: int, spill: _Spill, cond: str | None) -> None:
+    """The reference's decision at an evaluation (``_kernels._exact_decide``); outputs, state and spill.
+
+    Spilled for Newton's step: world axes, the points' Jacobian columns, the
+    multiplier, the Gram factor, the constraint values and the miss. With
+    ``cond``, only lanes where it holds take the evaluation (the others keep
+    their outputs and state).
+    """
+    miss, zn, stat = ev["miss"], ev["zn"], ev["stat"]
+    em.lines += [
+        f"broken = not ({miss} - {miss} == 0.0) or not ({_lit(ev['finite_g'])} == 0.0) or not ({ev['big']})",
+        f"sing = not (({' and '.join(ev['flags'])}) and {ev['bound']} > _SAFE_RCOND)",
+        f"miss_near = abs({miss} - tol) <= _TOL_MARGIN * tol + _ABS_MARGIN * sc",
+        f"kkt = kkt_tol * {zn}",
+        f"kkt_near = ({zn} > 0.0) and (abs({stat} - kkt) <= _KKT_MARGIN * kkt)",
+        f"hit = {miss} <= tol",
+        f"done = hit and ({stat} <= kkt)",
+        "last = (it >= max_iter) or (it >= _FAST_MAX_ITER)",
+        "new = HARD if (broken or sing or miss_near or (hit and kkt_near)) else "
+        "(DONE if done else (HARD if last else ACTIVE))",
+        "st = new if st == ACTIVE else st" if cond is None else f"st = new if {cond} else st",
+        "ST[b] = st",
+        "IT[b] = it",
+        "MU[b] = mu",
+    ]
+    outputs = [("MS[b]", miss)] + [(f"TH[{k}, b]", t) for k, t in enumerate(ev["theta"])]
+    outputs += [(f"Z[{s}, b]", v) for s, v in enumerate(ev["z"])]
+    for target, value in outputs:
+        em.lines.append(
+            f"{target} = {_lit(value)}"
+            if cond is None
+            else f"{target} = {_lit(value)} if {cond} else {target}"
+        )
+    _write_point_outputs(em, ev["P"], dim, cond)
+    GL = ev["GL"]
+    flat_cols = [v for q in ev["cols"] for col in q for v in col]
+    flat_w = [v for w in ev["W"] for v in w]
+    flat_gl = [GL[i][j] for i in range(m) for j in range(i + 1)]
+    spill.store(em, [flat_w, flat_cols, ev["lam"], flat_gl, list(ev["c"]), [miss]])
+
+
+def exact_source(linkage: Any, points: tuple[int, ...], dim: int, diagonal: bool) -> str:
+    """Source of the generated exact-method kernel (factor square: diagonal, or dense).
+
+    A pass of a lane is one SQP iteration of the generic kernel on its
+    common path: Newton's step by the range-space method where Gershgorin
+    certifies the Lagrangian's Hessian positive definite, the Gauss-Newton
+    fallback, the full step, and the evaluation there (which is the next
+    iteration's: the accepted trial point is the new iterate). A lane that
+    would need the null-space method, a second-order correction or a
+    backtrack is handed on (state 1).
+    """
+    dof = linkage.dof
+    rank = dof
+    m = len(points) * dim
+    if m >= rank:
+        raise ValueError("the generated exact kernel needs fewer constraint rows than angles")
+    spill = _Spill()
+    first = _Emitter("f")
+    _lane_inputs(first, linkage)
+    z0 = [first.let(f"Z[{s}, b]") for s in range(rank)]
+    _exact_decision(first, _exact_values(first, linkage, z0, points, dim, diagonal), dim, m, spill, None)
+
+    em = _Emitter("v")
+    _lane_inputs(em, linkage)
+    z = [em.let(f"Z[{s}, b]") for s in range(rank)]
+    flat_w, flat_cols, lam, flat_gl, c, (miss,) = spill.load(em)
+    W = [flat_w[3 * k : 3 * k + 3] for k in range(dof)]
+    cols = [
+        [flat_cols[(q * dof + k) * 3 : (q * dof + k) * 3 + 3] for k in range(dof)] for q in range(len(points))
+    ]
+    J = [[cols[q][k][x] for k in range(dof)] for q in range(len(points)) for x in range(dim)]
+    G = _whitened(em, J, dof, diagonal)
+    GL: list[list[Any]] = [[0.0] * m for _ in range(m)]
+    it_gl = iter(flat_gl)
+    for i in range(m):
+        for j in range(i + 1):
+            GL[i][j] = next(it_gl)
+    # Hessian of the Lagrangian: H[k][l] = sum_q (lam_q x w_k) . dP_q / d theta_l
+    seg_of = np.asarray(linkage.dof_segment)
+    H: list[list[Any]] = [[0.0] * dof for _ in range(dof)]
+    for q, j in enumerate(points):
+        lx, ly = lam[q * dim], lam[q * dim + 1]
+        for k in range(dof):
+            if not seg_of[k] < j:
+                continue
+            w = W[k]
+            if dim == 3:
+                lz = lam[q * dim + 2]
+                ax = [em.sub(em.mul(ly, w[2]), em.mul(lz, w[1])),
+                      em.sub(em.mul(lz, w[0]), em.mul(lx, w[2])),
+                      em.sub(em.mul(lx, w[1]), em.mul(ly, w[0]))]  # fmt: skip
+            else:
+                ax = [
+                    em.mul(ly, w[2]),
+                    em.sub(0.0, em.mul(lx, w[2])),
+                    em.sub(em.mul(lx, w[1]), em.mul(ly, w[0])),
+                ]
+            for ll in range(k, dof):
+                H[k][ll] = em.add(H[k][ll], em.dot(ax, cols[q][ll]))
+    for k in range(dof):
+        for ll in range(k):
+            H[k][ll] = H[ll][k]
+    if diagonal:
+        HZ = [[em.mul(em.mul(f"lf{r}", f"lf{s}"), H[r][s]) if s <= r else 0.0 for s in range(rank)]
+              for r in range(rank)]  # fmt: skip
+        for r in range(rank):
+            HZ[r][r] = em.add(1.0, HZ[r][r])
+        for r in range(rank):
+            for s in range(r):
+                HZ[s][r] = HZ[r][s]
+    else:
+        T = [[em.dot(H[k], [f"lf{kk}_{s}" for kk in range(dof)]) for s in range(rank)] for k in range(dof)]
+        HZ = [[em.dot([f"lf{k}_{r}" for k in range(dof)], [T[k][s] for k in range(dof)]) for s in range(rank)]
+              for r in range(rank)]  # fmt: skip
+        for r in range(rank):
+            HZ[r][r] = em.add(1.0, HZ[r][r])
+    # Gershgorin's certificate that HZ is positive definite (``_kernels._convexity_certificate``)
+    gc: Any = None
+    top: Any = 0.0
+    for i in range(rank):
+        off: Any = 0.0
+        for jj in range(rank):
+            if jj != i:
+                off = em.add(off, em.let(f"abs({_lit(HZ[i][jj])})"))
+        g = em.sub(HZ[i][i], off)
+        gc = g if gc is None else em.let(f"{_lit(g)} if {_lit(g)} < {_lit(gc)} else {_lit(gc)}")
+        a = em.let(f"abs({_lit(HZ[i][i])})")
+        top = em.let(f"{a} if {a} > {_lit(top)} else {_lit(top)}")
+    em.lines.append(f"sure = {_lit(gc)} > _CONVEX_EIG + _CONVEX_MARGIN * (1.0 + {_lit(top)})")
+    # range-space step: (G HZ^-1 G^T) lam = c - G HZ^-1 z, dz = -HZ^-1 (z + G^T lam)
+    HL, _, hflags = _cholesky(
+        em, [[HZ[r][s] if s <= r else 0.0 for s in range(rank)] for r in range(rank)], rank
+    )
+    XG = [_forward_subst(em, HL, G[r], rank) for r in range(m)]
+    SG = [[em.dot(XG[r1], XG[r2]) if r2 <= r1 else 0.0 for r2 in range(m)] for r1 in range(m)]
+    SGL, _, sflags = _cholesky(em, SG, m)
+    YV = _forward_subst(em, HL, z, rank)
+    rhs = []
+    for r in range(m):
+        acc = c[r]
+        for i in range(rank):
+            acc = em.sub(acc, em.mul(XG[r][i], YV[i]))
+        rhs.append(acc)
+    lamr = _chol_solve(em, SGL, rhs, m)
+    V2 = []
+    for i in range(rank):
+        acc = YV[i]
+        for r in range(m):
+            acc = em.add(acc, em.mul(XG[r][i], lamr[r]))
+        V2.append(acc)
+    dz = [em.sub(0.0, v) for v in _back_subst(em, HL, V2, rank)]
+    em.lines += [
+        "act = st == ACTIVE",
+        # no certificate, or a failed factorisation: the generic kernel's null-space path
+        f"st = HARD if act and not (sure and ({' and '.join(hflags + sflags)})) else st",
+        "act = st == ACTIVE",
+    ]
+    # merit slope and the penalty parameter (``_kernels._merit_slope``)
+    mur = em.let(f"max(mu, 2.0 * {_norm(em, lamr)})")
+    slope: Any = 0.0
+    dsum: Any = 0.0
+    for r in range(rank):
+        t = em.mul(z[r], dz[r])
+        slope = em.add(slope, t)
+        dsum = em.add(dsum, em.let(f"abs({_lit(t)})"))
+    slope = em.sub(slope, em.mul(mur, miss))
+    em.lines += [
+        f"slope = {_lit(slope)}",
+        f"scale = {_lit(dsum)} + {mur} * {miss}",
+        "near = not (slope - slope == 0.0) or (abs(slope) <= _SLOPE_MARGIN * scale)",
+        "st = HARD if act and near else st",
+        "gn = act and not near and (slope >= 0.0)",
+    ]
+    # Gauss-Newton where Newton's step is no descent direction (``_kernels._gauss_newton``)
+    u = _chol_solve(em, GL, [em.sub(c[r], em.dot(G[r], z)) for r in range(m)], m)
+    dzg = [em.sub(em.sub(0.0, z[t]), em.dot([G[r][t] for r in range(m)], u)) for t in range(rank)]
+    mug = em.let(f"max(mu, 2.0 * {_norm(em, u)})")
+    slg: Any = 0.0
+    for r in range(rank):
+        slg = em.add(slg, em.mul(z[r], dzg[r]))
+    slg = em.sub(slg, em.mul(mug, miss))
+    em.lines += [
+        f"mur = {mug} if gn else {mur}",
+        f"slope = {_lit(slg)} if gn else slope",
+        f"st = HARD if gn and not ({_lit(slg)} - {_lit(slg)} == 0.0) else st",
+        "act = st == ACTIVE",
+        "mu = mur if act else mu",
+    ]
+    step = [em.let(f"{_lit(dzg[r])} if gn else {_lit(dz[r])}") for r in range(rank)]
+    zz: Any = 0.0
+    for r in range(rank):
+        zz = em.add(zz, em.mul(z[r], z[r]))
+    em.lines += [f"phi0 = 0.5 * {_lit(zz)} + mur * {miss}", "slack = 1e-14 * (1.0 + abs(phi0))"]
+    # the full step, tried first (``_kernels._merit_test``); its evaluation is the next iterate's
+    zt = [em.add(z[r], em.mul(1.0, step[r])) for r in range(rank)]
+    trial = _exact_values(em, linkage, zt, points, dim, diagonal)
+    zt2: Any = 0.0
+    for r in range(rank):
+        zt2 = em.add(zt2, em.mul(zt[r], zt[r]))
+    em.lines += [
+        "armijo = _ARMIJO * 1.0 * slope",
+        f"merit = 0.5 * {_lit(zt2)} + mu * {trial['miss']}",
+        "rhs = phi0 + armijo + slack",
+        "band = _MERIT_MARGIN * (abs(merit) + abs(phi0) + abs(armijo)) + 1e-12 * mu * sc",
+        "close = (abs(merit - rhs) <= band) or not (merit - merit == 0.0)",
+        # a close call, or a rejected full step (second-order correction, backtracking): hand on
+        "st = HARD if act and (close or not (merit <= rhs)) else st",
+        "act = st == ACTIVE",
+        "it = it + 1.0 if act else it",
+    ]
+    _exact_decision(em, trial, dim, m, spill, "act")
+    if diagonal:
+        fac_loads = [f"lf{k} = mat[{k}, {k}]" for k in range(dof)]
+    else:
+        fac_loads = [f"lf{k}_{s} = mat[{k}, {s}]" for k in range(dof) for s in range(rank)]
+    return _source("exact", linkage, dim, m, rank, fac_loads, first.lines, (em.lines, spill.size))
+
+
+# ---------------------------------------------------------------------------- loading
+
+
+def cache_dir() -> Path:
+    """Where generated kernels (and Numba's cache of them) are kept."""
+    env = os.environ.get("RECTIPOSE_CACHE_DIR")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "rectipose"
+
+
+def load(source: str) -> Any:
+    """Import the generated module with this source (written to the cache directory once)."""
+    key = hashlib.sha256(source.encode()).hexdigest()[:20]
+    module = _modules.get(key)
+    if module is not None:
+        return module
+    with _lock:
+        module = _modules.get(key)
+        if module is not None:
+            return module
+        name = f"rectipose_kernel_{key}"
+        path = _write(name, source)
+        spec = importlib.util.spec_from_file_location(name, path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+        _modules[key] = module
+        return module
+
+
+def _write(name: str, source: str) -> Path:
+    for folder in (cache_dir(), Path(tempfile.gettempdir()) / f"rectipose-{os.getuid()}"):
+        path = folder / "kernels" / f"{name}.py"
+        try:
+            if path.is_file() and path.read_text() == source:
+                return path
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(f".{os.getpid()}.tmp")
+            tmp.write_text(source)
+            os.replace(tmp, path)
+            return path
+        except OSError:
+            continue
+    raise OSError("no writable directory for generated kernels (set RECTIPOSE_CACHE_DIR)")
+
+
+def compiled(source: str) -> bool:
+    """Whether the kernel with this source is loaded in this process or in Numba's on-disk cache."""
+    key = hashlib.sha256(source.encode()).hexdigest()[:20]
+    if key in _modules:
+        return True
+    name = f"rectipose_kernel_{key}"
+    for folder in (cache_dir(), Path(tempfile.gettempdir()) / f"rectipose-{os.getuid()}"):
+        cache = folder / "kernels" / "__pycache__"
+        try:
+            if any(cache.glob(f"{name}.*.nbi")):
+                return True
+        except OSError:
+            continue
+    return False

@@ -1,0 +1,184 @@
+"""Kernels generated for one linkage give the generic kernel's answers bit for bit, and the reference's.
+
+Each configuration below compiles its kernels once per machine (cached on
+disk with the generated source, see ``rectipose.rectify._codegen``), so the
+configurations are few and fixed: the benchmark's seated reach with a
+diagonal covariance; a 3-D chain with general axes, an offset, two
+constrained points and a correlated covariance (a dense factor); a planar
+arm.
+"""
+
+import re
+import warnings
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+from test_fast import assert_same
+
+from rectipose import Linkage, Segment, covariance, models, rectify
+from rectipose.rectify import _codegen, fast
+
+pytest.importorskip("numba")
+
+FIELDS = ("theta", "points", "converged", "iterations", "residual", "distance", "status")
+N = 3000  # above fast.SERIAL_BELOW, so a generated kernel may take the batch
+
+
+def seated_reach(rng, n):
+    linkage = models.seated_reach()
+    sd = np.deg2rad([1, 1, 2, 2, 2, 3, 3])
+    true = np.deg2rad([-15.0, 2.0, 10.0, 45.0, 10.0, 30.0, 70.0]) + 0.1 * rng.normal(size=(n, 7))
+    pred = true + sd * rng.standard_normal((n, 7))
+    return linkage, pred, linkage.forward(true)[:, -1], np.diag(sd**2), {}
+
+
+def general_chain(rng, n):
+    """General (non-coordinate) axes, a fixed offset, targets for two points, a correlated covariance."""
+    linkage = Linkage(
+        [
+            Segment("a", "p1", 1.0, direction=(0.3, 0.9, 0.2), axes=["Z", [0.3, 0.5, 0.81]]),
+            Segment(
+                "b",
+                "p2",
+                0.8,
+                direction=(1.0, 0.0, 0.0),
+                axes=["-X", "Y"],
+                offset=Rotation.from_euler("xyz", [0.3, -0.2, 0.5]).as_matrix(),
+            ),
+            Segment("c", "p3", 0.6, direction=(0.0, 0.0, 1.0), axes=["Y", "Z"]),
+            Segment("d", "p4", 0.5, direction=(0.0, 1.0, 0.0), axes=["X"]),
+        ],
+        root="p0",
+        dim=3,
+    )
+    a = rng.normal(size=(7, 7))
+    cov = 0.002 * (a @ a.T / 7 + 0.5 * np.eye(7))
+    true = 0.5 * rng.normal(size=(n, 7))
+    pred = true + rng.multivariate_normal(np.zeros(7), cov, size=n)
+    pts = linkage.forward(true)
+    return linkage, pred, {"p2": pts[:, 2], "p4": pts[:, 4]}, cov, {}
+
+
+def planar(rng, n):
+    linkage = models.planar_arm([300.0, 250.0, 180.0])
+    true = np.deg2rad([30.0, 40.0, 20.0]) + 0.2 * rng.normal(size=(n, 3))
+    pred = true + np.deg2rad(3.0) * rng.standard_normal((n, 3))
+    return linkage, pred, linkage.forward(true)[:, -1], covariance.isotropic(3, np.deg2rad(3.0)), {}
+
+
+CONFIGS = {"seated_reach": seated_reach, "general_chain": general_chain, "planar": planar}
+#: At most this share of a batch leaves the generated kernel's common path for the generic kernel
+#: (the general chain's random postures are often near a singularity: many updates, curved paths).
+HANDED_ON = {"seated_reach": 0.02, "general_chain": 0.8, "planar": 0.1}
+
+
+def with_bad_rows(linkage, pred, target, rng):
+    """Missing values, an unreachable target and a huge angle among ordinary postures."""
+    pred = pred.copy()
+    pred[5, 0] = np.nan
+    pred[17, -1] = 1.0e6
+    far = 10.0 * linkage.scale
+    if isinstance(target, dict):
+        target = {k: v.copy() for k, v in target.items()}
+        first = next(iter(target))
+        target[first][11] = far
+        target[first][23, 0] = np.nan
+    else:
+        target = target.copy()
+        target[11] = far
+        target[23, 0] = np.nan
+    return pred, target
+
+
+def solve(monkeypatch, mode, *args, **kw):
+    monkeypatch.setenv("RECTIPOSE_SPECIALISE", mode)
+    return rectify(*args, backend="numba" if mode != "numpy" else "numpy", **kw)
+
+
+@pytest.mark.parametrize("method", ["paper", "exact"])
+@pytest.mark.parametrize("config", sorted(CONFIGS))
+def test_generated_kernel_equals_generic_kernel_bit_for_bit_and_the_reference(monkeypatch, config, method):
+    rng = np.random.default_rng(11)
+    linkage, pred, target, cov, _ = CONFIGS[config](rng, N)
+    pred, target = with_bad_rows(linkage, pred, target, rng)
+    gen = solve(monkeypatch, "1", linkage, pred, target, cov, method=method)
+    generic = solve(monkeypatch, "0", linkage, pred, target, cov, method=method)
+    ref = rectify(linkage, pred, target, cov, method=method, backend="numpy")
+    assert gen._extra["kernel"] == "generated"
+    assert generic._extra["kernel"] == "generic"
+    # the generated kernel takes the common path; the generic kernel gets only the rest
+    assert gen._extra["generic_rows"] <= HANDED_ON[config] * N
+    for name in FIELDS:
+        np.testing.assert_array_equal(getattr(gen, name), getattr(generic, name), err_msg=name)
+    assert_same(gen, ref, linkage.scale, failed_iterations=False)
+    assert not ref.converged[[5, 11, 23]].any()
+    assert ref.converged.mean() > 0.95
+
+
+@pytest.mark.parametrize("method", ["paper", "exact"])
+def test_per_posture_lengths_and_one_target_for_all(monkeypatch, method):
+    rng = np.random.default_rng(5)
+    linkage, pred, target, cov, _ = seated_reach(rng, N)
+    lengths = linkage.lengths * rng.uniform(0.9, 1.1, size=(N, linkage.n_segments))
+    gen = solve(monkeypatch, "1", linkage, pred, target[0], cov, method=method, lengths=lengths)
+    ref = rectify(linkage, pred, target[0], cov, method=method, lengths=lengths, backend="numpy")
+    assert gen._extra["kernel"] == "generated"
+    assert_same(gen, ref, linkage.scale, failed_iterations=False)
+
+
+def test_small_batches_do_not_compile_a_kernel(monkeypatch, tmp_path):
+    """Below SPECIALISE_MIN_ROWS, a kernel not compiled yet is not compiled: the generic kernel runs."""
+    monkeypatch.setenv("RECTIPOSE_CACHE_DIR", str(tmp_path))
+    monkeypatch.setenv("RECTIPOSE_SPECIALISE", "auto")
+    rng = np.random.default_rng(2)
+    # four segments: a structure no other test compiles, so its kernel is nowhere on disk
+    linkage = models.planar_arm([310.0, 250.0, 180.0, 90.0])
+    true = np.deg2rad([30.0, 40.0, 20.0, 10.0]) + 0.2 * rng.normal(size=(N, 4))
+    pred, target, cov = true + 0.05 * rng.normal(size=(N, 4)), linkage.forward(true)[:, -1], None
+    res = rectify(linkage, pred, target, cov)
+    assert res._extra["kernel"] == "generic"
+    assert not (tmp_path / "kernels").exists()
+    monkeypatch.setenv("RECTIPOSE_SPECIALISE", "0")
+    assert rectify(linkage, pred, target, cov)._extra["kernel"] == "generic"
+
+
+def test_large_batches_use_the_generated_kernel(monkeypatch):
+    monkeypatch.setenv("RECTIPOSE_SPECIALISE", "auto")
+    monkeypatch.setattr(fast, "SPECIALISE_MIN_ROWS", N)
+    rng = np.random.default_rng(3)
+    linkage, pred, target, cov, _ = seated_reach(rng, N)
+    res = rectify(linkage, pred, target, cov)
+    assert res._extra["kernel"] == "generated"
+    source = _codegen.paper_source(linkage, (linkage.n_points - 1,), 3, True)
+    assert _codegen.compiled(source)
+    # a fresh linkage object finds the compiled kernel, even for a small batch
+    again = models.seated_reach()
+    assert rectify(again, pred[: N - 1], target[: N - 1], cov)._extra["kernel"] == "generated"
+
+
+def test_unwritable_cache_falls_back_to_the_generic_kernel(monkeypatch):
+    def refuse(source):
+        raise OSError("read-only file system")
+
+    monkeypatch.setenv("RECTIPOSE_SPECIALISE", "1")
+    monkeypatch.setattr(_codegen, "load", refuse)
+    rng = np.random.default_rng(4)
+    linkage, pred, target, cov, _ = planar(rng, N)
+    linkage = models.planar_arm([320.0, 250.0, 180.0])
+    with pytest.warns(UserWarning, match="cannot write generated kernels"):
+        res = rectify(linkage, pred, target, cov)
+    assert res._extra["kernel"] == "generic"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # warned once per linkage, not per call
+        assert rectify(linkage, pred, target, cov)._extra["kernel"] == "generic"
+    ref = rectify(linkage, pred, target, cov, backend="numpy")
+    assert_same(res, ref, linkage.scale)
+
+
+def test_generated_source_folds_the_linkage_constants():
+    """Zero terms of the seated reach's offsets and directions never reach the kernel."""
+    source = _codegen.paper_source(models.seated_reach(), (4,), 3, True)
+    for folded in (r"[*+-] \(0\.0\)", r"\(0\.0\) [*+-]", r"[*] \(1\.0\)", r"\(1\.0\) [*]"):
+        assert re.search(folded, source) is None, folded
+    assert source == _codegen.paper_source(models.seated_reach(), (4,), 3, True)
