@@ -319,35 +319,30 @@ def rows(theta0, targets, lens, tol_user, rel_tol, kkt_tol, mat, w_row, w_col, w
     # every quantity of the block's lanes in one array, at offsets known when compiling (row * L + lane),
     # so that LLVM sees every dependence between the loop's loads and stores and vectorises the lanes
     S = np.zeros({n_rows} * L)
+    # inputs shared by every posture are laid out once
+    if not per_t:
+        for k in range({m}):
+            v = targets[0, k]
+            for b in range(L):
+                S[({TG} + k) * L + b] = v
+    if not per_l:
+        for k in range({nseg}):
+            v = lens[0, k]
+            for b in range(L):
+                S[({LN} + k) * L + b] = v
     for start in range(0, n, L):
         nb = min(L, n - start)
-        for b in range(nb):
-            r = start + b
-            st = ACTIVE
-            sc = 0.0
-            for k in range({dof}):
-                v = theta0[r, k]
-                S[({TH0} + k) * L + b] = v
-                S[({TH} + k) * L + b] = v
-                st = st if v - v == 0.0 else HARD
-            for k in range({rank}):
-                S[({Z} + k) * L + b] = 0.0
+        for k in range({dof}):
+            for b in range(nb):
+                S[({TH0} + k) * L + b] = theta0[start + b, k]
+        if per_t:
             for k in range({m}):
-                v = targets[r if per_t else 0, k]
-                S[({TG} + k) * L + b] = v
-                st = st if v - v == 0.0 else HARD
+                for b in range(nb):
+                    S[({TG} + k) * L + b] = targets[start + b, k]
+        if per_l:
             for k in range({nseg}):
-                v = lens[r if per_l else 0, k]
-                S[({LN} + k) * L + b] = v
-                sc += v
-                st = st if v - v == 0.0 else HARD
-            sc = sc if sc > 0.0 else 1.0
-            S[{SC} * L + b] = sc
-            S[{TOL} * L + b] = tol_user if tol_user > 0.0 else rel_tol * sc
-            S[{ST} * L + b] = st
-            S[{IT} * L + b] = 0.0
-            S[{MU} * L + b] = 0.0
-            S[{MP} * L + b] = 0.0
+                for b in range(nb):
+                    S[({LN} + k) * L + b] = lens[start + b, k]
         for b in range(nb):
 {first}
         for _pass in range(_FAST_MAX_ITER + 1):
@@ -358,16 +353,17 @@ def rows(theta0, targets, lens, tol_user, rel_tol, kkt_tol, mat, w_row, w_col, w
                 break
             for b in range(nb):
 {body}
+        for k in range({dof}):
+            for b in range(nb):
+                th_out[start + b, k] = S[({TH} + k) * L + b]
+        for p in range({npts}):
+            for x in range({dim}):
+                for b in range(nb):
+                    pts_out[start + b, p, x] = S[({PT} + p * {dim} + x) * L + b]
         for b in range(nb):
-            r = start + b
-            for k in range({dof}):
-                th_out[r, k] = S[({TH} + k) * L + b]
-            for p in range({npts}):
-                for x in range({dim}):
-                    pts_out[r, p, x] = S[({PT} + p * {dim} + x) * L + b]
-            it_out[r] = np.int64(S[{IT} * L + b])
-            res_out[r] = S[{MS} * L + b]
-            state_out[r] = 0 if S[{ST} * L + b] == DONE else 1
+            it_out[start + b] = np.int64(S[{IT} * L + b])
+            res_out[start + b] = S[{MS} * L + b]
+            state_out[start + b] = 0 if S[{ST} * L + b] == DONE else 1
         for b in range(nb):
             S[{DS} * L + b] = 0.0
             S[{DA} * L + b] = 0.0
@@ -471,6 +467,29 @@ def _source(method: str, linkage: Any, dim: int, m: int, rank: int, mat_loads: l
     )
 
 
+def _lane_start(em: _Emitter, linkage: Any, m: int, rank: int) -> None:
+    """A lane's first state from its inputs (``_kernels._load_block``): missing values make it ``HARD``."""
+    checks = [f"TH0[{k}, b]" for k in range(linkage.dof)] + [f"TG[{r}, b]" for r in range(m)]
+    checks += [f"LN[{i}, b]" for i in range(linkage.n_segments)]
+    em.lines.append("st = ACTIVE")
+    for v in checks:
+        em.lines.append(f"st = st if {v} - {v} == 0.0 else HARD")
+    sc: Any = 0.0
+    for i in range(linkage.n_segments):
+        sc = em.add(sc, f"LN[{i}, b]") if i else em.let(f"0.0 + LN[{i}, b]")
+    em.lines += [
+        f"sc = {_lit(sc)} if {_lit(sc)} > 0.0 else 1.0",
+        "SC[b] = sc",
+        "TOL[b] = tol_user if tol_user > 0.0 else rel_tol * sc",
+        "ST[b] = st",
+        "IT[b] = 0.0",
+        "MU[b] = 0.0",
+        "MP[b] = 0.0",
+    ]
+    em.lines += [f"TH[{k}, b] = TH0[{k}, b]" for k in range(linkage.dof)]
+    em.lines += [f"Z[{s}, b] = 0.0" for s in range(rank)]
+
+
 def _lane_inputs(em: _Emitter, linkage: Any) -> None:
     for i in range(linkage.n_segments):
         em.lines.append(f"ln{i} = LN[{i}, b]")
@@ -507,6 +526,8 @@ def _paper_evaluation(
         f"bad = not (miss <= 1.7976931348623157e308) or not ({big})",
         "last = (it >= max_iter) or (it >= _FAST_MAX_ITER)",
         "wander = (it > 0.0) and not (miss <= _CONTRACTION * MP[b])",
+        # angles too large for the polynomial sine are the generic kernel's (libm), whatever the miss
+        f"near = near or not ({big})",
         "new = HARD if near else (DONE if done else (HARD if (bad or last or wander) else ACTIVE))",
         "st = new if st == ACTIVE else st",
         "MP[b] = miss",
@@ -532,6 +553,7 @@ def paper_source(linkage: Any, points: tuple[int, ...], dim: int, diagonal: bool
     m = len(points) * dim
     spill = _Spill()
     first = _Emitter("f")
+    _lane_start(first, linkage, m, dof)
     _lane_inputs(first, linkage)
     _paper_evaluation(first, linkage, [first.let(f"TH[{k}, b]") for k in range(dof)], points, dim, "", spill)
 
@@ -699,6 +721,7 @@ def exact_source(linkage: Any, points: tuple[int, ...], dim: int, diagonal: bool
         raise ValueError("the generated exact kernel needs fewer constraint rows than angles")
     spill = _Spill()
     first = _Emitter("f")
+    _lane_start(first, linkage, m, rank)
     _lane_inputs(first, linkage)
     z0 = [first.let(f"Z[{s}, b]") for s in range(rank)]
     _exact_decision(first, _exact_values(first, linkage, z0, points, dim, diagonal), dim, m, spill, None)
