@@ -16,6 +16,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 from test_fast import assert_same
 
+import rectipose
 from rectipose import Linkage, Segment, covariance, models, rectify
 from rectipose.rectify import _codegen, fast
 
@@ -127,34 +128,56 @@ def test_per_posture_lengths_and_one_target_for_all(monkeypatch, method):
     assert_same(gen, ref, linkage.scale, failed_iterations=False)
 
 
-def test_small_batches_do_not_compile_a_kernel(monkeypatch, tmp_path):
-    """Below SPECIALISE_MIN_ROWS, a kernel not compiled yet is not compiled: the generic kernel runs."""
+def test_kernels_compile_in_the_background_for_large_batches_only(monkeypatch, tmp_path):
+    """Small batches never compile; a large one starts a background compile and runs on the generic kernel."""
     monkeypatch.setenv("RECTIPOSE_CACHE_DIR", str(tmp_path))
     monkeypatch.setenv("RECTIPOSE_SPECIALISE", "auto")
+    monkeypatch.setattr(fast, "SPECIALISE_MIN_ROWS", N)
     rng = np.random.default_rng(2)
     # four segments: a structure no other test compiles, so its kernel is nowhere on disk
     linkage = models.planar_arm([310.0, 250.0, 180.0, 90.0])
     true = np.deg2rad([30.0, 40.0, 20.0, 10.0]) + 0.2 * rng.normal(size=(N, 4))
-    pred, target, cov = true + 0.05 * rng.normal(size=(N, 4)), linkage.forward(true)[:, -1], None
-    res = rectify(linkage, pred, target, cov)
-    assert res._extra["kernel"] == "generic"
+    pred, target = true + 0.05 * rng.normal(size=(N, 4)), linkage.forward(true)[:, -1]
+    small = rectify(linkage, pred[: N - 1], target[: N - 1])
+    assert small._extra["kernel"] == "generic"
     assert not (tmp_path / "kernels").exists()
-    monkeypatch.setenv("RECTIPOSE_SPECIALISE", "0")
-    assert rectify(linkage, pred, target, cov)._extra["kernel"] == "generic"
-
-
-def test_large_batches_use_the_generated_kernel(monkeypatch):
-    monkeypatch.setenv("RECTIPOSE_SPECIALISE", "auto")
-    monkeypatch.setattr(fast, "SPECIALISE_MIN_ROWS", N)
-    rng = np.random.default_rng(3)
-    linkage, pred, target, cov, _ = seated_reach(rng, N)
-    res = rectify(linkage, pred, target, cov)
-    assert res._extra["kernel"] == "generated"
-    source = _codegen.paper_source(linkage, (linkage.n_points - 1,), 3, True)
+    large = rectify(linkage, pred, target)
+    assert large._extra["kernel"] == "generic"  # this call does not wait for the compiler
+    assert fast.wait_for_compiles(timeout=600)
+    source = _codegen.paper_source(linkage, (linkage.n_points - 1,), 2, True)
     assert _codegen.compiled(source)
-    # a fresh linkage object finds the compiled kernel, even for a small batch
-    again = models.seated_reach()
-    assert rectify(again, pred[: N - 1], target[: N - 1], cov)._extra["kernel"] == "generated"
+    assert any((tmp_path / "kernels" / "__pycache__").glob("*.nbi"))
+    after = rectify(linkage, pred, target)
+    assert after._extra["kernel"] == "generated"
+    for name in FIELDS:
+        np.testing.assert_array_equal(getattr(after, name), getattr(large, name), err_msg=name)
+    # now compiled, a fresh linkage object takes it even for a small batch; "0" turns it off
+    again = models.planar_arm([310.0, 250.0, 180.0, 90.0])
+    assert rectify(again, pred[: N - 1], target[: N - 1])._extra["kernel"] == "generated"
+    monkeypatch.setenv("RECTIPOSE_SPECIALISE", "0")
+    assert rectify(again, pred, target)._extra["kernel"] == "generic"
+
+
+def test_precompile_readies_the_kernels_of_a_call(monkeypatch):
+    monkeypatch.setenv("RECTIPOSE_SPECIALISE", "auto")
+    linkage = models.seated_reach()
+    cov = np.diag(np.deg2rad([1, 1, 2, 2, 2, 3, 3]) ** 2)
+    for method in ("paper", "exact"):
+        assert rectipose.precompile(linkage, np.zeros(3), cov, method=method)
+    rng = np.random.default_rng(8)
+    _, pred, target, _, _ = seated_reach(rng, N)
+    assert rectify(linkage, pred, target, cov, method="exact")._extra["kernel"] == "generated"
+    # a call the generated kernels do not take (an angle with no variance: fewer whitened angles),
+    # and bad arguments
+    frozen = cov.copy()
+    frozen[0, 0] = 0.0
+    assert not rectipose.precompile(linkage, np.zeros(3), frozen, method="exact")
+    with pytest.raises(ValueError, match="root"):
+        rectipose.precompile(linkage, {"asis": np.zeros(3)}, cov)
+    with pytest.raises(ValueError, match="method"):
+        rectipose.precompile(linkage, np.zeros(3), cov, method="newton")
+    with pytest.raises(ValueError):
+        rectipose.precompile(linkage, np.zeros(2), cov)
 
 
 def test_unwritable_cache_falls_back_to_the_generic_kernel(monkeypatch):

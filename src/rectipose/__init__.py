@@ -13,7 +13,7 @@ from numpy import deg2rad, rad2deg
 from . import covariance, models
 from .exceptions import RectificationError
 from .linkage import Linkage, Segment
-from .rectify import Rectification, rectify, rectify_function
+from .rectify import Rectification, precompile, rectify, rectify_function
 from .sampling import sample
 
 __version__ = "0.1.0"
@@ -26,6 +26,7 @@ __all__ = [
     "covariance",
     "deg2rad",
     "models",
+    "precompile",
     "rad2deg",
     "rectify",
     "rectify_function",

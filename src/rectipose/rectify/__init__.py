@@ -17,7 +17,7 @@ from .._validation import check_array
 from ..kinematics import chain, point_jacobians_of
 from ..linkage import Linkage
 from .exact import solve_exact
-from .fast import rectify_fast
+from .fast import precompile, rectify_fast
 from .limits import solve_exact_bounded
 from .paper import solve_paper
 from .problem import Problem, function_problem, linkage_problem
@@ -36,6 +36,7 @@ from .result import (
 from .state import SolverState
 
 __all__ = [
+    "precompile",
     "rectify",
     "rectify_function",
     "Rectification",

@@ -6,17 +6,32 @@ the NumPy reference path (the backend is ``"numpy"``, Numba is not
 installed, the call has keywords this module does not know, or its input
 is unusual: every input error is left to the reference to report).
 
-The answers are the reference's. The kernels (:mod:`._kernels`) follow
-``paper.py`` and ``exact.py`` step by step; a posture that fails in any way
-(missing values, out of reach, singular, not converged), whose path meets a
-decision too close to call at rounding level, or whose iteration wanders, is
-recomputed by the NumPy reference, together with the other such postures of
-the call (the reference solves every posture independently of the others).
+The answers are the reference's. Three tiers, each handing on what it cannot
+decide safely to the next:
+
+1. a kernel generated for the linkage (:mod:`._codegen`: straight-line code
+   with the linkage's constants folded in), for batches of at least
+   ``SERIAL_BELOW`` postures once it is compiled: it takes the common path
+   of the iteration;
+2. the generic kernels (:mod:`._kernels`), driven by the linkage
+   description, which follow ``paper.py`` and ``exact.py`` step by step and
+   give the generated kernels' answers bit for bit;
+3. the NumPy reference, for every posture that fails in any way (missing
+   values, out of reach, singular, not converged), whose path meets a
+   decision too close to call at rounding level, or whose iteration wanders
+   (the reference solves every posture independently of the others).
+
+A generated kernel compiles once per machine (Numba caches it on disk with
+its source). A batch of at least ``SPECIALISE_MIN_ROWS`` postures whose
+kernel is not compiled yet starts compiling it on a background thread and
+runs on the generic kernel meanwhile; :func:`precompile` compiles it now.
+``RECTIPOSE_SPECIALISE=0`` turns the generated kernels off, ``=1`` compiles
+them for any batch of ``SERIAL_BELOW`` postures or more.
 
 Batches are cut into chunks of ``CHUNK`` postures that run on a pool of
 threads (the kernels release the GIL); inside a chunk a kernel works through
-blocks of ``_kernels.BLOCK`` postures, so the memory beyond the inputs and
-outputs stays under a megabyte per thread.
+blocks of postures, so the memory beyond the inputs and outputs stays under
+a megabyte per thread.
 """
 
 from __future__ import annotations
@@ -53,6 +68,8 @@ _UNSET = object()
 _kernels: Any = _UNSET
 _lock = threading.Lock()
 _pool: ThreadPoolExecutor | None = None
+_compiler: ThreadPoolExecutor | None = None
+_compiling: dict[str, Any] = {}
 _n_threads: int | None = None
 _descriptions: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _covariances: dict[Any, _Covariance] = {}
@@ -438,14 +455,16 @@ class _Pending(NamedTuple):
     compiled: bool
 
 
-def _specialised_args(linkage: Any, prep: _Prepared, method: str, max_iter: int, tol: Any) -> tuple | None:
+def _specialised_args(
+    linkage: Any, prep: _Prepared, method: str, max_iter: int, tol: Any, force: bool = False
+) -> tuple | None:
     """The kernel generated for this linkage and its arguments, or ``None`` (the generic kernel runs).
 
     Used where the batch is large (``SPECIALISE_MIN_ROWS``) or the kernel is
     already compiled (in this process or in the on-disk cache);
     ``RECTIPOSE_SPECIALISE=0`` turns it off, ``=1`` uses it for every call.
     """
-    mode = os.environ.get("RECTIPOSE_SPECIALISE", "auto")
+    mode = "1" if force else os.environ.get("RECTIPOSE_SPECIALISE", "auto")
     if mode == "0":
         return None
     cov = prep.cov
@@ -471,7 +490,9 @@ def _specialised_args(linkage: Any, prep: _Prepared, method: str, max_iter: int,
             write = _codegen.paper_source if method == "paper" else _codegen.exact_source
             source = write(linkage, points, linkage.dim, bool(diagonal))
             entry = gen[key] = _Pending(source, _codegen.compiled(source))
-        if not entry.compiled and mode != "1" and prep.theta0.shape[0] < SPECIALISE_MIN_ROWS:
+        if not entry.compiled and mode != "1":
+            if prep.theta0.shape[0] >= SPECIALISE_MIN_ROWS:
+                _compile_later(gen, key, entry.source, prep, method)
             return None
         try:
             module = _codegen.load(entry.source)
@@ -488,6 +509,124 @@ def _specialised_args(linkage: Any, prep: _Prepared, method: str, max_iter: int,
     else:
         middle = (tol_user, RELATIVE_TOL, KKT_TOL, cov.factor, *cov.white_nonzeros, max_iter)
     return entry, middle
+
+
+def _compile_later(gen: dict, key: tuple, source: str, prep: _Prepared, method: str) -> None:
+    """Compile a generated kernel on a background thread (once); calls after it is done use it."""
+    global _compiler
+    with _lock:
+        if source in _compiling:
+            return
+        if _compiler is None:
+            _compiler = ThreadPoolExecutor(max_workers=1, thread_name_prefix="rectipose-compile")
+        empty = _empty_call(prep, method)
+        _compiling[source] = _compiler.submit(_compile, gen, key, source, empty)
+
+
+def _compile(gen: dict, key: tuple, source: str, empty: tuple) -> bool:
+    from . import _codegen
+
+    try:
+        module = _codegen.load(source)
+        module.rows(*empty)  # no rows: compiles (and caches) for the types of the real calls
+    except OSError:
+        gen[key] = None
+        return False
+    gen[key] = module.rows
+    return True
+
+
+def _empty_call(prep: _Prepared, method: str) -> tuple:
+    """Arguments of a generated kernel's call with no rows, typed as the calls of ``prep``."""
+    cov = prep.cov
+    dof = prep.theta0.shape[1]
+    n_points = prep.desc.directions.shape[0] + 1
+    dim = prep.targets.shape[1] // prep.point_idx.shape[0]
+    mat = cov.cov if method == "paper" else cov.factor
+    return (
+        np.empty((0, dof)),
+        np.zeros((1, prep.targets.shape[1])),
+        np.ones((1, prep.lens.shape[1])),
+        -1.0,
+        RELATIVE_TOL,
+        KKT_TOL,
+        mat,
+        *cov.white_nonzeros,
+        1,
+        np.empty((0, dof)),
+        np.empty((0, n_points, dim)),
+        np.empty(0, dtype=np.int64),
+        np.empty(0),
+        np.empty(0),
+        np.empty(0, dtype=np.int8),
+    )
+
+
+def precompile(
+    linkage: Any, target: Any, cov: Any = None, *, point: str | None = None, method: str = "paper"
+) -> bool:
+    """Compile now the kernels that calls ``rectify(linkage, theta, target, cov, ...)`` will use.
+
+    Large batches compile a kernel generated for their linkage in the
+    background, the first time on a machine (see the README's section on
+    speed); this pays that one-time cost now instead, and loads what an
+    earlier process compiled. Returns whether a generated kernel is ready
+    (``False`` where Numba is missing or the call is one the compiled path
+    does not take; such calls still work, on the generic kernel or NumPy).
+
+    Parameters
+    ----------
+    linkage : Linkage
+    target : array_like, shape (..., dim), or mapping of point name to such
+        Targets as in the calls (only their shape and the points matter).
+    cov : array_like, shape (dof, dof), optional
+    point : str, optional
+    method : {"paper", "exact"}
+    """
+    from . import rectify
+
+    if method not in ("paper", "exact"):
+        raise ValueError(f"Expected method 'paper' or 'exact', got {method!r}")
+    kernels = _load_kernels()
+    theta = np.zeros(linkage.dof)
+    if isinstance(target, Mapping):
+        first = {
+            name: np.asarray(val, dtype=float).reshape(-1, linkage.dim)[0] for name, val in target.items()
+        }
+    else:
+        first = _first_row(target, linkage.dim)
+    # the reference validates the arguments (and raises for bad ones)
+    rectify(linkage, theta, first, cov, point=point, method=method, backend="numpy")
+    if kernels is None:
+        return False
+    prep = _prepare(linkage, theta, first, cov, point, None, None)
+    if prep is None:
+        return False
+    kernel, middle = _kernel_args(kernels, prep, method, linkage.dim, 1, None)
+    empty = _empty_call(prep, method)
+    kernel(empty[0], empty[1], empty[2], *middle, *empty[11:])  # the generic kernel, for the hard rows
+    special = _specialised_args(linkage, prep, method, 1, None, force=True)
+    if special is None:
+        return False
+    special[0](*empty)
+    return True
+
+
+def _first_row(target: Any, dim: int) -> np.ndarray:
+    arr = np.asarray(target, dtype=float)
+    if arr.ndim == 0 or arr.shape[-1] != dim or arr.size == 0:
+        return arr  # the reference reports it
+    return arr.reshape(-1, dim)[0]
+
+
+def wait_for_compiles(timeout: float | None = None) -> bool:
+    """Wait until the kernels being compiled in the background are ready; whether all compiled."""
+    with _lock:
+        futures = list(_compiling.values())
+    ok = True
+    for future in futures:
+        ok = bool(future.result(timeout=timeout)) and ok
+    return ok
 
 
 def _subset(prep: _Prepared, rows: np.ndarray) -> _Prepared:
