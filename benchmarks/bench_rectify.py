@@ -6,6 +6,8 @@ postures whose hand positions are the targets. Measured, with the public API
 only (warm-up first, several repeats, medians):
 
 - ``rectify`` paper and exact, batched (1,000,000 postures) and one posture per call;
+- the same batches on the generic kernel (``RECTIPOSE_SPECIALISE=0``: no kernel generated
+  for the linkage);
 - the NumPy reference path of ``rectify`` (``backend="numpy"``);
 - a straightforward batched NumPy implementation of the paper iteration (the
   baseline, written here: three updates with ``linkage.jacobian``/``forward``);
@@ -26,6 +28,7 @@ import platform
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 import tracemalloc
 
@@ -41,11 +44,14 @@ TRUE = np.deg2rad([-15.0, 2.0, 10.0, 45.0, 10.0, 30.0, 70.0])
 
 
 def problem(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """Predictions (n, 7) a few degrees off true postures, and the true hand positions (n, 3)."""
+    """Predictions (n, 7) a few degrees off true postures, and the true hand positions (n, 3).
+
+    Both C-contiguous, as read from a file (a strided view would add a copy to every call).
+    """
     rng = np.random.default_rng(seed)
     true = TRUE + rng.normal(size=(n, 7)) * 0.1
     pred = true + np.deg2rad(SD_DEG) * rng.standard_normal((n, 7))
-    return pred, REACH.forward(true)[:, -1]
+    return pred, np.ascontiguousarray(REACH.forward(true)[:, -1])
 
 
 def hand_and_jacobian(linkage, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -198,18 +204,45 @@ def peak_memory(method: str, n: int) -> dict:
 
 
 def first_call() -> dict:
-    """A fresh interpreter: import, then one call (compilation or cache load included)."""
+    """A fresh interpreter: import, one posture per method, then a batch (cache loads included)."""
     code = (
         "import time; t0 = time.perf_counter(); import numpy as np, rectipose; t1 = time.perf_counter(); "
         "arm = rectipose.models.seated_reach(); th = np.deg2rad([-15, 2, 10, 45, 10, 30, 70]); "
         "tg = arm.forward(th + 0.02)[-1]; t2 = time.perf_counter(); "
         "rectipose.rectify(arm, th, tg, method='paper'); t3 = time.perf_counter(); "
         "rectipose.rectify(arm, th, tg, method='exact'); t4 = time.perf_counter(); "
-        "print(t1 - t0, t3 - t2, t4 - t3)"
+        "cov = np.diag(np.deg2rad([1, 1, 2, 2, 2, 3, 3]) ** 2); "
+        "big = np.repeat(th[None], 200_000, axis=0) + 0.01; "
+        "res = rectipose.rectify(arm, big, tg, cov); t5 = time.perf_counter(); "
+        "print(t1 - t0, t3 - t2, t4 - t3, t5 - t4, res._extra['kernel'])"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    imp, paper, exact = (float(v) for v in out.stdout.split())
-    return {"import_s": imp, "first_paper_call_s": paper, "first_exact_call_s": exact}
+    *times, kernel = out.stdout.split()
+    imp, paper, exact, batch = (float(v) for v in times)
+    return {
+        "import_s": imp,
+        "first_paper_call_s": paper,
+        "first_exact_call_s": exact,
+        "first_batch_of_200000_s": batch,
+        "first_batch_kernel": kernel,
+    }
+
+
+def cold_compile() -> dict:
+    """A fresh interpreter with an empty kernel cache: ``rectipose.precompile`` for each method."""
+    code = (
+        "import time, numpy as np, rectipose; arm = rectipose.models.seated_reach(); "
+        "cov = np.diag(np.deg2rad([1, 1, 2, 2, 2, 3, 3]) ** 2); t0 = time.perf_counter(); "
+        "rectipose.precompile(arm, np.zeros(3), cov, method='paper'); t1 = time.perf_counter(); "
+        "rectipose.precompile(arm, np.zeros(3), cov, method='exact'); t2 = time.perf_counter(); "
+        "print(t1 - t0, t2 - t1)"
+    )
+    with tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ, RECTIPOSE_CACHE_DIR=tmp)
+        cmd = [sys.executable, "-c", code]
+        out = subprocess.run(cmd, capture_output=True, text=True, check=True, env=env)
+    paper, exact = (float(v) for v in out.stdout.split())
+    return {"generated_paper_kernel_s": paper, "generated_exact_kernel_s": exact}
 
 
 def machine() -> dict:
@@ -269,6 +302,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     rows.append(base)
     for method in ("paper", "exact"):
+        # the kernels generated for the seated reach: compiled once per machine, loaded here
+        rectipose.precompile(REACH, target, COV, method=method)
         rows.append(
             batched(
                 f"rectify {method}, batched",
@@ -277,6 +312,17 @@ def main(argv: list[str] | None = None) -> int:
                 repeats,
             )
         )
+    os.environ["RECTIPOSE_SPECIALISE"] = "0"
+    for method in ("paper", "exact"):
+        rows.append(
+            batched(
+                f"rectify {method}, batched, generic kernel",
+                lambda m=method: rectipose.rectify(REACH, pred, target, COV, method=m),
+                n_batch,
+                max(2, repeats // 2),
+            )
+        )
+    del os.environ["RECTIPOSE_SPECIALISE"]
     for method in ("paper", "exact"):
         rows.append(
             batched(
@@ -339,8 +385,16 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"fresh process: import {first['import_s']:.2f} s, "
         f"first paper call {first['first_paper_call_s']:.2f} s, "
-        f"first exact call {first['first_exact_call_s']:.2f} s"
+        f"first exact call {first['first_exact_call_s']:.2f} s, "
+        f"first batch of 200,000 {first['first_batch_of_200000_s']:.2f} s "
+        f"({first['first_batch_kernel']} kernel)"
     )
+    cold = None if quick else cold_compile()
+    if cold:
+        print(
+            f"empty kernel cache: generated paper kernel {cold['generated_paper_kernel_s']:.1f} s, "
+            f"exact {cold['generated_exact_kernel_s']:.1f} s (once per machine)"
+        )
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(
@@ -350,6 +404,7 @@ def main(argv: list[str] | None = None) -> int:
                     "results": rows,
                     "memory": memory,
                     "first_call": first,
+                    "cold_compile": cold,
                 },
                 fh,
                 indent=2,
