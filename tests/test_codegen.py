@@ -205,3 +205,22 @@ def test_generated_source_folds_the_linkage_constants():
     for folded in (r"[*+-] \(0\.0\)", r"\(0\.0\) [*+-]", r"[*] \(1\.0\)", r"\(1\.0\) [*]"):
         assert re.search(folded, source) is None, folded
     assert source == _codegen.paper_source(models.seated_reach(), (4,), 3, True)
+
+
+@pytest.mark.parametrize("method", ["paper", "exact"])
+def test_single_postures_take_a_loaded_kernel_bit_for_bit(monkeypatch, method):
+    """Once loaded, a generated kernel also takes small batches and single postures (same bits)."""
+    rng = np.random.default_rng(9)
+    linkage, pred, target, cov, _ = seated_reach(rng, 6)
+    pred[5, 2] = np.nan
+    assert rectipose.precompile(linkage, target, cov, method=method)
+    for i in range(6):
+        monkeypatch.setenv("RECTIPOSE_SPECIALISE", "auto")
+        one = rectify(linkage, pred[i], target[i], cov, method=method)
+        monkeypatch.setenv("RECTIPOSE_SPECIALISE", "0")
+        generic = rectify(linkage, pred[i], target[i], cov, method=method)
+        assert (one._extra["kernel"], generic._extra["kernel"]) == ("generated", "generic")
+        for name in FIELDS:
+            np.testing.assert_array_equal(getattr(one, name), getattr(generic, name), err_msg=name)
+        ref = rectify(linkage, pred[i], target[i], cov, method=method, backend="numpy")
+        assert_same(one, ref, linkage.scale)

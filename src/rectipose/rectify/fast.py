@@ -134,6 +134,7 @@ class _Description(NamedTuple):
     default_lengths: np.ndarray
     point_arrays: dict[tuple[int, ...], np.ndarray]
     generated: dict[tuple, Any]
+    loaded: dict[tuple, Any]
 
 
 def _describe(linkage: Any) -> _Description:
@@ -165,6 +166,7 @@ def _describe(linkage: Any) -> _Description:
         default_lengths=np.ascontiguousarray(linkage.lengths, dtype=np.float64).reshape(1, -1),
         point_arrays={},
         generated={},
+        loaded={},
     )
     _descriptions[linkage] = desc
     return desc
@@ -455,6 +457,45 @@ class _Pending(NamedTuple):
     compiled: bool
 
 
+def _generated_key(linkage: Any, prep: _Prepared, method: str) -> tuple | None:
+    """``(method, points, dim, diagonal)`` of the generated kernel for the call, or ``None`` (none fits)."""
+    cov = prep.cov
+    dof = linkage.dof
+    if method == "paper":
+        diagonal = cov.diagonal
+    else:
+        rank = cov.factor.shape[1]
+        rows = cov.factor_nonzeros[0]
+        diagonal = cov.factor_diagonal and rank == dof and np.array_equal(rows, np.arange(dof))
+        if rank != dof or linkage.dim * prep.point_idx.shape[0] >= rank:
+            return None
+    return (method, tuple(int(j) for j in prep.point_idx), linkage.dim, bool(diagonal))
+
+
+def _loaded_args(linkage: Any, prep: _Prepared, method: str, max_iter: int, tol: Any) -> tuple | None:
+    """A generated kernel already loaded in this process, and its arguments (small batches)."""
+    fast_key = (method, id(prep.point_idx), id(prep.cov))
+    hit = prep.desc.loaded.get(fast_key)
+    if hit is None or hit[0] is not prep.cov:
+        if os.environ.get("RECTIPOSE_SPECIALISE", "auto") == "0":
+            return None
+        key = _generated_key(linkage, prep, method)
+        kernel = None if key is None else prep.desc.generated.get(key)
+        if not callable(kernel):
+            return None
+        hit = prep.desc.loaded[fast_key] = (prep.cov, kernel)
+    elif os.environ.get("RECTIPOSE_SPECIALISE", "auto") == "0":
+        return None
+    return hit[1], _generated_middle(prep, method, max_iter, tol)
+
+
+def _generated_middle(prep: _Prepared, method: str, max_iter: int, tol: Any) -> tuple:
+    cov = prep.cov
+    tol_user = -1.0 if tol is None else float(tol)
+    mat = cov.cov if method == "paper" else cov.factor
+    return (tol_user, RELATIVE_TOL, KKT_TOL, mat, *cov.white_nonzeros, max_iter)
+
+
 def _specialised_args(
     linkage: Any, prep: _Prepared, method: str, max_iter: int, tol: Any, force: bool = False
 ) -> tuple | None:
@@ -467,18 +508,10 @@ def _specialised_args(
     mode = "1" if force else os.environ.get("RECTIPOSE_SPECIALISE", "auto")
     if mode == "0":
         return None
-    cov = prep.cov
-    dof = linkage.dof
-    if method == "paper":
-        diagonal = cov.diagonal
-    else:
-        rank = cov.factor.shape[1]
-        rows = cov.factor_nonzeros[0]
-        diagonal = cov.factor_diagonal and rank == dof and np.array_equal(rows, np.arange(dof))
-        if rank != dof or linkage.dim * prep.point_idx.shape[0] >= rank:
-            return None
-    points = tuple(int(j) for j in prep.point_idx)
-    key = (method, points, linkage.dim, bool(diagonal))
+    key = _generated_key(linkage, prep, method)
+    if key is None:
+        return None
+    points, diagonal = key[1], key[3]
     gen = prep.desc.generated
     entry = gen.get(key)
     if not callable(entry):
@@ -503,12 +536,7 @@ def _specialised_args(
             gen[key] = None
             return None
         entry = gen[key] = module.rows
-    tol_user = -1.0 if tol is None else float(tol)
-    if method == "paper":
-        middle: tuple = (tol_user, RELATIVE_TOL, KKT_TOL, cov.cov, *cov.white_nonzeros, max_iter)
-    else:
-        middle = (tol_user, RELATIVE_TOL, KKT_TOL, cov.factor, *cov.white_nonzeros, max_iter)
-    return entry, middle
+    return entry, _generated_middle(prep, method, max_iter, tol)
 
 
 def _compile_later(gen: dict, key: tuple, source: str, prep: _Prepared, method: str) -> None:
@@ -649,7 +677,10 @@ def _solve(kernels, linkage, prep, theta, target, cov, point, lengths, method, m
     state = np.empty(n, dtype=np.int8)
     outs = (th_out, pts_out, it_out, res_out, dist_out, state)
     kernel, middle = _kernel_args(kernels, prep, method, dim, max_iter, tol)
-    special = None if n < SERIAL_BELOW else _specialised_args(linkage, prep, method, max_iter, tol)
+    if n < SERIAL_BELOW:  # small batches take a generated kernel only if it is loaded already
+        special = _loaded_args(linkage, prep, method, max_iter, tol) if prep.desc.generated else None
+    else:
+        special = _specialised_args(linkage, prep, method, max_iter, tol)
     generic_rows = n
     if special is None:
         _run(kernel, prep, middle, outs)
