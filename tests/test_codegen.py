@@ -224,3 +224,20 @@ def test_single_postures_take_a_loaded_kernel_bit_for_bit(monkeypatch, method):
             np.testing.assert_array_equal(getattr(one, name), getattr(generic, name), err_msg=name)
         ref = rectify(linkage, pred[i], target[i], cov, method=method, backend="numpy")
         assert_same(one, ref, linkage.scale)
+
+
+def test_a_kernel_that_fails_to_compile_falls_back_to_the_generic_kernel(monkeypatch):
+    class Broken:
+        @staticmethod
+        def rows(*args):
+            raise TypeError("cannot unify float64 and int64")
+
+    monkeypatch.setenv("RECTIPOSE_SPECIALISE", "1")
+    monkeypatch.setattr(_codegen, "load", lambda source: Broken)
+    rng = np.random.default_rng(6)
+    linkage, pred, target, cov, _ = planar(rng, N)
+    linkage = models.planar_arm([330.0, 250.0, 180.0])
+    with pytest.warns(UserWarning, match="failed to compile"):
+        res = rectify(linkage, pred, target, cov, method="exact")
+    assert res._extra["kernel"] == "generic"
+    assert_same(res, rectify(linkage, pred, target, cov, method="exact", backend="numpy"), linkage.scale)

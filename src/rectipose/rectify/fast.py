@@ -527,15 +527,9 @@ def _specialised_args(
             if prep.theta0.shape[0] >= SPECIALISE_MIN_ROWS:
                 _compile_later(gen, key, entry.source, prep, method)
             return None
-        try:
-            module = _codegen.load(entry.source)
-        except OSError as exc:  # no writable cache directory: the generic kernel does the work
-            warnings.warn(
-                f"rectipose: cannot write generated kernels ({exc}); using the generic kernel", stacklevel=3
-            )
-            gen[key] = None
+        entry = _ready(gen, key, entry.source, _empty_call(prep, method))
+        if entry is None:
             return None
-        entry = gen[key] = module.rows
     return entry, _generated_middle(prep, method, max_iter, tol)
 
 
@@ -552,16 +546,36 @@ def _compile_later(gen: dict, key: tuple, source: str, prep: _Prepared, method: 
 
 
 def _compile(gen: dict, key: tuple, source: str, empty: tuple) -> bool:
+    return _ready(gen, key, source, empty) is not None
+
+
+def _ready(gen: dict, key: tuple, source: str, empty: tuple) -> Any:
+    """Load (compiling if need be) a generated kernel; ``None``, with a warning, where that fails.
+
+    The call with no rows compiles the kernel for the types of the real calls,
+    so these never compile (nor fail) halfway through a batch.
+    """
     from . import _codegen
 
     try:
         module = _codegen.load(source)
-        module.rows(*empty)  # no rows: compiles (and caches) for the types of the real calls
-    except OSError:
+        module.rows(*empty)
+    except OSError as exc:  # no writable cache directory: the generic kernel does the work
+        warnings.warn(
+            f"rectipose: cannot write generated kernels ({exc}); using the generic kernel", stacklevel=2
+        )
         gen[key] = None
-        return False
+        return None
+    except Exception as exc:  # noqa: BLE001 - a kernel that does not compile must not stop rectify
+        warnings.warn(
+            f"rectipose: a generated kernel failed to compile ({type(exc).__name__}: {exc}); "
+            "using the generic kernel (please report this)",
+            stacklevel=2,
+        )
+        gen[key] = None
+        return None
     gen[key] = module.rows
-    return True
+    return module.rows
 
 
 def _empty_call(prep: _Prepared, method: str) -> tuple:
@@ -618,9 +632,7 @@ def precompile(
     kernels = _load_kernels()
     theta = np.zeros(linkage.dof)
     if isinstance(target, Mapping):
-        first = {
-            name: np.asarray(val, dtype=float).reshape(-1, linkage.dim)[0] for name, val in target.items()
-        }
+        first = {name: _first_row(val, linkage.dim) for name, val in target.items()}
     else:
         first = _first_row(target, linkage.dim)
     # the reference validates the arguments (and raises for bad ones)
@@ -633,11 +645,7 @@ def precompile(
     kernel, middle = _kernel_args(kernels, prep, method, linkage.dim, 1, None)
     empty = _empty_call(prep, method)
     kernel(empty[0], empty[1], empty[2], *middle, *empty[11:])  # the generic kernel, for the hard rows
-    special = _specialised_args(linkage, prep, method, 1, None, force=True)
-    if special is None:
-        return False
-    special[0](*empty)
-    return True
+    return _specialised_args(linkage, prep, method, 1, None, force=True) is not None
 
 
 def _first_row(target: Any, dim: int) -> np.ndarray:
