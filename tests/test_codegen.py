@@ -128,8 +128,8 @@ def test_per_posture_lengths_and_one_target_for_all(monkeypatch, method):
     assert_same(gen, ref, linkage.scale, failed_iterations=False)
 
 
-def test_kernels_compile_in_the_background_for_large_batches_only(monkeypatch, tmp_path):
-    """Small batches never compile; a large one starts a background compile and runs on the generic kernel."""
+def test_kernels_compile_in_the_background_after_many_postures(monkeypatch, tmp_path):
+    """A background compile starts after SPECIALISE_MIN_ROWS postures; meanwhile the generic kernel runs."""
     monkeypatch.setenv("RECTIPOSE_CACHE_DIR", str(tmp_path))
     monkeypatch.setenv("RECTIPOSE_SPECIALISE", "auto")
     monkeypatch.setattr(fast, "SPECIALISE_MIN_ROWS", N)
@@ -138,8 +138,11 @@ def test_kernels_compile_in_the_background_for_large_batches_only(monkeypatch, t
     linkage = models.planar_arm([310.0, 250.0, 180.0, 90.0])
     true = np.deg2rad([30.0, 40.0, 20.0, 10.0]) + 0.2 * rng.normal(size=(N, 4))
     pred, target = true + 0.05 * rng.normal(size=(N, 4)), linkage.forward(true)[:, -1]
-    small = rectify(linkage, pred[: N - 1], target[: N - 1])
+    small = rectify(linkage, pred[:100], target[:100])
     assert small._extra["kernel"] == "generic"
+    assert not (tmp_path / "kernels").exists()
+    # batches count together (a table in chunks): N - 1 postures so far, then one batch of N
+    rectify(linkage, pred[: N - 1], target[: N - 1])
     assert not (tmp_path / "kernels").exists()
     large = rectify(linkage, pred, target)
     assert large._extra["kernel"] == "generic"  # this call does not wait for the compiler

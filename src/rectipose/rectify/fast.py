@@ -22,9 +22,11 @@ decide safely to the next:
    (the reference solves every posture independently of the others).
 
 A generated kernel compiles once per machine (Numba caches it on disk with
-its source). A batch of at least ``SPECIALISE_MIN_ROWS`` postures whose
-kernel is not compiled yet starts compiling it on a background thread and
-runs on the generic kernel meanwhile; :func:`precompile` compiles it now.
+its source). Once a process has rectified ``SPECIALISE_MIN_ROWS`` postures
+for a kernel that is not compiled yet (in batches of at least
+``SERIAL_BELOW``: one large batch, or a table streamed in chunks), it starts
+compiling it on a background thread, and runs on the generic kernel
+meanwhile; :func:`precompile` compiles it now.
 ``RECTIPOSE_SPECIALISE=0`` turns the generated kernels off, ``=1`` compiles
 them for any batch of ``SERIAL_BELOW`` postures or more.
 
@@ -61,7 +63,8 @@ _OK_ONE = np.full(1, OK, dtype="<U2")
 CHUNK = 16384
 #: Batches smaller than twice this run in the calling thread (and never in a generated kernel).
 SERIAL_BELOW = 2048
-#: Batches at least this large compile a kernel generated for their linkage, if it is not compiled yet.
+#: After this many postures (in batches of ``SERIAL_BELOW`` or more) a kernel generated for their
+#: linkage, if not compiled yet, starts compiling in the background.
 SPECIALISE_MIN_ROWS = 100_000
 
 _UNSET = object()
@@ -450,11 +453,15 @@ def _kernel_args(kernels: Any, prep: _Prepared, method: str, dim: int, max_iter:
     return kernels.exact_rows, middle + shared
 
 
-class _Pending(NamedTuple):
-    """A generated kernel's source, not loaded yet, and whether Numba's cache on disk has it compiled."""
+class _Pending:
+    """A generated kernel not loaded yet: its source, whether Numba's disk cache has it, rows seen."""
 
-    source: str
-    compiled: bool
+    __slots__ = ("source", "compiled", "rows")
+
+    def __init__(self, source: str, compiled: bool) -> None:
+        self.source = source
+        self.compiled = compiled
+        self.rows = 0
 
 
 def _generated_key(linkage: Any, prep: _Prepared, method: str) -> tuple | None:
@@ -524,7 +531,9 @@ def _specialised_args(
             source = write(linkage, points, linkage.dim, bool(diagonal))
             entry = gen[key] = _Pending(source, _codegen.compiled(source))
         if not entry.compiled and mode != "1":
-            if prep.theta0.shape[0] >= SPECIALISE_MIN_ROWS:
+            # rows seen by this process: a table streamed in chunks counts as one large batch
+            entry.rows += prep.theta0.shape[0]
+            if entry.rows >= SPECIALISE_MIN_ROWS:
                 _compile_later(gen, key, entry.source, prep, method)
             return None
         entry = _ready(gen, key, entry.source, _empty_call(prep, method))
