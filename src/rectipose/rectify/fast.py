@@ -464,6 +464,21 @@ class _Pending:
         self.rows = 0
 
 
+_ENV_DATA = getattr(os.environ, "_data", None)
+try:
+    _ENV_KEY: Any = os.environ.encodekey("RECTIPOSE_SPECIALISE")  # type: ignore[attr-defined]
+except AttributeError:  # pragma: no cover - not CPython's os.environ
+    _ENV_DATA = None
+
+
+def _specialise_mode() -> str:
+    """``RECTIPOSE_SPECIALISE`` now (``"auto"`` unset), read without ``os.environ.get``'s microsecond."""
+    if isinstance(_ENV_DATA, dict):
+        value = _ENV_DATA.get(_ENV_KEY)
+        return "auto" if value is None else os.environ.decodevalue(value)  # type: ignore[attr-defined]
+    return os.environ.get("RECTIPOSE_SPECIALISE", "auto")  # pragma: no cover
+
+
 def _generated_key(linkage: Any, prep: _Prepared, method: str) -> tuple | None:
     """``(method, points, dim, diagonal)`` of the generated kernel for the call, or ``None`` (none fits)."""
     cov = prep.cov
@@ -484,15 +499,11 @@ def _loaded_args(linkage: Any, prep: _Prepared, method: str, max_iter: int, tol:
     fast_key = (method, id(prep.point_idx), id(prep.cov))
     hit = prep.desc.loaded.get(fast_key)
     if hit is None or hit[0] is not prep.cov:
-        if os.environ.get("RECTIPOSE_SPECIALISE", "auto") == "0":
-            return None
         key = _generated_key(linkage, prep, method)
         kernel = None if key is None else prep.desc.generated.get(key)
         if not callable(kernel):
             return None
         hit = prep.desc.loaded[fast_key] = (prep.cov, kernel)
-    elif os.environ.get("RECTIPOSE_SPECIALISE", "auto") == "0":
-        return None
     return hit[1], _generated_middle(prep, method, max_iter, tol)
 
 
@@ -504,15 +515,14 @@ def _generated_middle(prep: _Prepared, method: str, max_iter: int, tol: Any) -> 
 
 
 def _specialised_args(
-    linkage: Any, prep: _Prepared, method: str, max_iter: int, tol: Any, force: bool = False
+    linkage: Any, prep: _Prepared, method: str, max_iter: int, tol: Any, mode: str = "auto"
 ) -> tuple | None:
     """The kernel generated for this linkage and its arguments, or ``None`` (the generic kernel runs).
 
     Used where the batch is large (``SPECIALISE_MIN_ROWS``) or the kernel is
     already compiled (in this process or in the on-disk cache);
-    ``RECTIPOSE_SPECIALISE=0`` turns it off, ``=1`` uses it for every call.
+    ``mode`` is ``RECTIPOSE_SPECIALISE``'s value: ``"0"`` never, ``"1"`` compiles now.
     """
-    mode = "1" if force else os.environ.get("RECTIPOSE_SPECIALISE", "auto")
     if mode == "0":
         return None
     key = _generated_key(linkage, prep, method)
@@ -654,7 +664,7 @@ def precompile(
     kernel, middle = _kernel_args(kernels, prep, method, linkage.dim, 1, None)
     empty = _empty_call(prep, method)
     kernel(empty[0], empty[1], empty[2], *middle, *empty[11:])  # the generic kernel, for the hard rows
-    return _specialised_args(linkage, prep, method, 1, None, force=True) is not None
+    return _specialised_args(linkage, prep, method, 1, None, mode="1") is not None
 
 
 def _first_row(target: Any, dim: int) -> np.ndarray:
@@ -693,20 +703,23 @@ def _solve(kernels, linkage, prep, theta, target, cov, point, lengths, method, m
     dist_out = np.empty(n)
     state = np.empty(n, dtype=np.int8)
     outs = (th_out, pts_out, it_out, res_out, dist_out, state)
-    kernel, middle = _kernel_args(kernels, prep, method, dim, max_iter, tol)
     if n < SERIAL_BELOW:  # small batches take a generated kernel only if it is loaded already
-        special = _loaded_args(linkage, prep, method, max_iter, tol) if prep.desc.generated else None
+        loaded = prep.desc.generated and _specialise_mode() != "0"
+        special = _loaded_args(linkage, prep, method, max_iter, tol) if loaded else None
     else:
-        special = _specialised_args(linkage, prep, method, max_iter, tol)
+        special = _specialised_args(linkage, prep, method, max_iter, tol, _specialise_mode())
     generic_rows = n
     if special is None:
+        kernel, middle = _kernel_args(kernels, prep, method, dim, max_iter, tol)
         _run(kernel, prep, middle, outs)
     else:
         # the generated kernel takes the common path; the generic one finishes the rest
-        _run(*special[:1], prep, special[1], outs)
-        rest = np.flatnonzero(state)
-        generic_rows = rest.size
-        if rest.size:
+        _run(special[0], prep, special[1], outs)
+        generic_rows = 0
+        if state[0] if n == 1 else state.any():
+            rest = np.flatnonzero(state)
+            generic_rows = rest.size
+            kernel, middle = _kernel_args(kernels, prep, method, dim, max_iter, tol)
             sub = tuple(out[rest] for out in outs)
             _run(kernel, _subset(prep, rest), middle, sub)
             for out, part in zip(outs, sub):
