@@ -253,21 +253,15 @@ def _cholesky(em: _Emitter, A: list, m: int) -> tuple[list, list, list]:
     return L, pivots, flags
 
 
-def _rcond_bound(em: _Emitter, A: list, L: list, pivots: list, m: int, paper: bool) -> str:
-    """Lower bound on the reciprocal condition number of ``A``, as the generic kernels compute it.
+def _rcond_bound(em: _Emitter, A: list, L: list, pivots: list, m: int) -> str:
+    """Lower bound on the reciprocal condition number of ``A``, as ``_kernels._rcond_bound`` computes it.
 
-    ``_kernels._rcond_bound`` (from the reciprocal pivots ``L[i][i]``), or
-    with ``paper`` and two or three rows the closed forms of
-    ``_kernels._paper_step2`` and ``_paper_step3`` (from the pivots).
+    (From the reciprocal pivots ``L[i][i]``.)
     """
     tr: Any = 0.0
     for i in range(m):
         tr = em.add(tr, A[i][i])
     inv = em.let(f"1.0 / {_lit(tr)} if {_lit(tr)} > 0.0 else 0.0")
-    if paper and m == 3:
-        return em.let(f"4.0 * ({pivots[0]} * {inv}) * ({pivots[1]} * {inv}) * ({pivots[2]} * {inv})")
-    if paper and m == 2:
-        return em.let(f"({pivots[0]} * {inv}) * ({pivots[1]} * {inv})")
     prod: Any = 1.0
     for i in range(m):
         r = L[i][i]
@@ -275,6 +269,46 @@ def _rcond_bound(em: _Emitter, A: list, L: list, pivots: list, m: int, paper: bo
     for _ in range(m - 1):
         prod = em.let(f"{prod} * {float(m - 1)!r}")
     return prod
+
+
+def _small_solve(em: _Emitter, A: list, c: list, m: int) -> tuple[list, str]:
+    """``y = -A^-1 c`` for 2 or 3 rows by the adjugate, as ``_kernels._solve2`` / ``_solve3``.
+
+    Returns ``y`` and the name of the flag that ``A`` is safely positive definite.
+    """
+    if m == 2:
+        a00, a10, a11 = A[0][0], A[1][0], A[1][1]
+        det = em.sub(em.mul(a00, a11), em.mul(a10, a10))
+        tr = em.add(a00, a11)
+        square = em.mul(tr, tr)
+        ok = em.let(
+            f"({_lit(a00)} > 0.0) and ({_lit(det)} > 0.0) and ({_lit(det)} > _SAFE_RCOND * {_lit(square)})"
+        )
+        inv = em.let(f"-1.0 / ({_lit(det)} if {ok} else 1.0)")
+        y0 = em.mul(em.sub(em.mul(a11, c[0]), em.mul(a10, c[1])), inv)
+        y1 = em.mul(em.sub(em.mul(a00, c[1]), em.mul(a10, c[0])), inv)
+        return [y0, y1], ok
+    a00, a10, a11, a20, a21, a22 = A[0][0], A[1][0], A[1][1], A[2][0], A[2][1], A[2][2]
+    k00 = em.sub(em.mul(a11, a22), em.mul(a21, a21))
+    k10 = em.sub(em.mul(a21, a20), em.mul(a10, a22))
+    k20 = em.sub(em.mul(a10, a21), em.mul(a11, a20))
+    k11 = em.sub(em.mul(a00, a22), em.mul(a20, a20))
+    k21 = em.sub(em.mul(a10, a20), em.mul(a00, a21))
+    k22 = em.sub(em.mul(a00, a11), em.mul(a10, a10))
+    det = em.add(em.add(em.mul(a00, k00), em.mul(a10, k10)), em.mul(a20, k20))
+    tr = em.add(em.add(a00, a11), a22)
+    cube = em.mul(em.mul(tr, tr), tr)
+    ok = em.let(
+        f"({_lit(a00)} > 0.0) and ({_lit(k22)} > 0.0) and ({_lit(det)} > 0.0) "
+        f"and (4.0 * {_lit(det)} > _SAFE_RCOND * {_lit(cube)})"
+    )
+    inv = em.let(f"-1.0 / ({_lit(det)} if {ok} else 1.0)")
+    adj = [[k00, k10, k20], [k10, k11, k21], [k20, k21, k22]]
+    y = []
+    for row in adj:
+        acc = em.add(em.add(em.mul(row[0], c[0]), em.mul(row[1], c[1])), em.mul(row[2], c[2]))
+        y.append(em.mul(acc, inv))
+    return y, ok
 
 
 def _chol_solve(em: _Emitter, L: list, rhs: list, m: int) -> list:
@@ -567,12 +601,16 @@ def paper_source(linkage: Any, points: tuple[int, ...], dim: int, diagonal: bool
         col = [[f"cv{ll}_{k}" for ll in range(dof)] for k in range(dof)]
         JS = [[em.dot(J[r], col[k]) for k in range(dof)] for r in range(m)]
     A = [[em.dot(JS[r], J[s]) if s <= r else 0.0 for s in range(m)] for r in range(m)]
-    Lc, pivots, flags = _cholesky(em, A, m)
-    bound = _rcond_bound(em, A, Lc, pivots, m, paper=True)
-    y = _chol_solve(em, Lc, [em.sub(0.0, v) if isinstance(v, str) else -v for v in c], m)
+    if m in (2, 3):
+        y, ok = _small_solve(em, A, c, m)
+    else:
+        Lc, pivots, flags = _cholesky(em, A, m)
+        bound = _rcond_bound(em, A, Lc, pivots, m)
+        y = _chol_solve(em, Lc, [em.sub(0.0, v) if isinstance(v, str) else -v for v in c], m)
+        ok = f"({' and '.join(flags)}) and ({bound} > _SAFE_RCOND)"
     em.lines += [
         "act = st == ACTIVE",
-        f"go = act and ({' and '.join(flags)}) and ({bound} > _SAFE_RCOND)",
+        f"go = act and ({ok})",
         "st = HARD if act and not go else st",
         "it = it + (1.0 if go else 0.0)",
     ]
@@ -647,7 +685,7 @@ def _exact_values(em: _Emitter, linkage: Any, z: list, points, dim: int, diagona
     G = _whitened(em, J, dof, diagonal)
     A = [[em.dot(G[r], G[s]) if s <= r else 0.0 for s in range(m)] for r in range(m)]
     GL, pivots, flags = _cholesky(em, A, m)
-    bound = _rcond_bound(em, A, GL, pivots, m, paper=False)
+    bound = _rcond_bound(em, A, GL, pivots, m)
     lam = [em.sub(0.0, v) for v in _chol_solve(em, GL, [em.dot(G[r], z) for r in range(m)], m)]
     V = [em.add(z[t], em.dot([G[r][t] for r in range(m)], lam)) for t in range(dof)]
     finite_g: Any = 0.0

@@ -706,6 +706,43 @@ def _weighted_rows(n, m, dof, J3, cov, diag, JS):
                             JS[o + r * B + b] += J3[j + r * B + b] * v
 
 
+@njit(inline="always", cache=_CACHE, fastmath=_FM)
+def _solve3(a00, a10, a11, a20, a21, a22, c0, c1, c2):
+    """``y = -A^-1 c`` for a symmetric 3 x 3 ``A`` (lower triangle) by its adjugate: one division.
+
+    ``ok``: ``A`` is positive definite (Sylvester's leading minors) and its
+    reciprocal condition number is at least ``_SAFE_RCOND`` by the bound
+    ``4 det / trace^3`` (every eigenvalue is at most the trace), tested
+    without dividing.
+    """
+    k00 = a11 * a22 - a21 * a21
+    k10 = a21 * a20 - a10 * a22
+    k20 = a10 * a21 - a11 * a20
+    k11 = a00 * a22 - a20 * a20
+    k21 = a10 * a20 - a00 * a21
+    k22 = a00 * a11 - a10 * a10
+    det = a00 * k00 + a10 * k10 + a20 * k20
+    tr = a00 + a11 + a22
+    ok = (a00 > 0.0) & (k22 > 0.0) & (det > 0.0) & (4.0 * det > _SAFE_RCOND * (tr * tr * tr))
+    inv = -1.0 / (det if ok else 1.0)
+    y0 = (k00 * c0 + k10 * c1 + k20 * c2) * inv
+    y1 = (k10 * c0 + k11 * c1 + k21 * c2) * inv
+    y2 = (k20 * c0 + k21 * c1 + k22 * c2) * inv
+    return y0, y1, y2, ok
+
+
+@njit(inline="always", cache=_CACHE, fastmath=_FM)
+def _solve2(a00, a10, a11, c0, c1):
+    """``y = -A^-1 c`` for a symmetric 2 x 2 ``A``; ``ok`` as :func:`_solve3` (bound ``det / trace^2``)."""
+    det = a00 * a11 - a10 * a10
+    tr = a00 + a11
+    ok = (a00 > 0.0) & (det > 0.0) & (det > _SAFE_RCOND * (tr * tr))
+    inv = -1.0 / (det if ok else 1.0)
+    y0 = (a11 * c0 - a10 * c1) * inv
+    y1 = (a00 * c1 - a10 * c0) * inv
+    return y0, y1, ok
+
+
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
 def _paper_step3(n, dof, J3, CC, JS, G, ST, IT, TH, D):
     """One paper update for a single 3-D point: ``theta += (J Sigma)^T (J Sigma J^T)^-1 (-c)``."""
@@ -739,30 +776,9 @@ def _paper_step3(n, dof, J3, CC, JS, G, ST, IT, TH, D):
         a20 = G[3 * B + b]
         a21 = G[4 * B + b]
         a22 = G[5 * B + b]
-        # Cholesky L L^T of the gram matrix, with reciprocal pivots
-        p0 = a00
-        ok = p0 > 0.0
-        i00 = 1.0 / math.sqrt(p0 if ok else 1.0)
-        l10 = a10 * i00
-        l20 = a20 * i00
-        p1 = a11 - l10 * l10
-        ok = ok & (p1 > 0.0)
-        i11 = 1.0 / math.sqrt(p1 if p1 > 0.0 else 1.0)
-        l21 = (a21 - l20 * l10) * i11
-        p2 = a22 - l20 * l20 - l21 * l21
-        ok = ok & (p2 > 0.0)
-        i22 = 1.0 / math.sqrt(p2 if p2 > 0.0 else 1.0)
-        tr = a00 + a11 + a22
-        inv = 1.0 / tr if tr > 0.0 else 0.0
-        bound = 4.0 * (p0 * inv) * (p1 * inv) * (p2 * inv)
-        u0 = -CC[b] * i00
-        u1 = (-CC[B + b] - l10 * u0) * i11
-        u2 = (-CC[2 * B + b] - l20 * u0 - l21 * u1) * i22
-        y2 = u2 * i22
-        y1 = (u1 - l21 * y2) * i11
-        y0 = (u0 - l10 * y1 - l20 * y2) * i00
+        y0, y1, y2, ok = _solve3(a00, a10, a11, a20, a21, a22, CC[b], CC[B + b], CC[2 * B + b])
         act = ST[b] == ACTIVE
-        go = act & ok & (bound > _SAFE_RCOND)
+        go = act & ok
         ST[b] = HARD if act & ~go else ST[b]
         IT[b] += 1.0 if go else 0.0
         D[b] = y0 if go else 0.0
@@ -795,25 +811,9 @@ def _paper_step2(n, dof, J3, CC, JS, G, ST, IT, TH, D):
             G[B + b] += s1 * j0
             G[2 * B + b] += s1 * j1
     for b in range(n):
-        a00 = G[b]
-        a10 = G[B + b]
-        a11 = G[2 * B + b]
-        p0 = a00
-        ok = p0 > 0.0
-        i00 = 1.0 / math.sqrt(p0 if ok else 1.0)
-        l10 = a10 * i00
-        p1 = a11 - l10 * l10
-        ok = ok & (p1 > 0.0)
-        i11 = 1.0 / math.sqrt(p1 if p1 > 0.0 else 1.0)
-        tr = a00 + a11
-        inv = 1.0 / tr if tr > 0.0 else 0.0
-        bound = (p0 * inv) * (p1 * inv)
-        u0 = -CC[b] * i00
-        u1 = (-CC[B + b] - l10 * u0) * i11
-        y1 = u1 * i11
-        y0 = (u0 - l10 * y1) * i00
+        y0, y1, ok = _solve2(G[b], G[B + b], G[2 * B + b], CC[b], CC[B + b])
         act = ST[b] == ACTIVE
-        go = act & ok & (bound > _SAFE_RCOND)
+        go = act & ok
         ST[b] = HARD if act & ~go else ST[b]
         IT[b] += 1.0 if go else 0.0
         D[b] = y0 if go else 0.0
