@@ -8,6 +8,7 @@ constrained points and a correlated covariance (a dense factor); a planar
 arm.
 """
 
+import os
 import re
 import warnings
 
@@ -146,8 +147,10 @@ def test_kernels_compile_in_the_background_after_many_postures(monkeypatch, tmp_
     assert not (tmp_path / "kernels").exists()
     large = rectify(linkage, pred, target)
     assert large._extra["kernel"] == "generic"  # this call does not wait for the compiler
-    assert fast.wait_for_compiles(timeout=600)
+    # the compiler runs in another process (its lock and the GIL stay out of this one)
     source = _codegen.paper_source(linkage, (linkage.n_points - 1,), 2, True)
+    assert fast._compiling[source].pid != os.getpid()
+    assert fast.wait_for_compiles(timeout=600)
     assert _codegen.compiled(source)
     assert any((tmp_path / "kernels" / "__pycache__").glob("*.nbi"))
     after = rectify(linkage, pred, target)

@@ -30,6 +30,7 @@ import hashlib
 import importlib.util
 import os
 import re
+import subprocess
 import sys
 import tempfile
 import threading
@@ -982,3 +983,70 @@ def compiled(source: str) -> bool:
         except OSError:
             continue
     return False
+
+
+# ---------------------------------------------------------------------------- compiling in another process
+
+
+def compile_elsewhere(source: str, shapes: dict[str, int]) -> subprocess.Popen:
+    """Start a Python process that compiles the kernel with this source into Numba's disk cache.
+
+    Compiling a generated kernel takes tens of seconds and Numba's compiler
+    holds a lock (and mostly the GIL) in the process that runs it, so it runs
+    elsewhere: the calling process keeps rectifying (and loading other
+    kernels), and takes the compiled kernel from the cache once it is there.
+    The child outlives a parent that ends first, so the next process finds it.
+    ``shapes`` gives ``dof``, ``m`` (constraint rows), ``nseg`` and ``dim``.
+    """
+    key = hashlib.sha256(source.encode()).hexdigest()[:20]
+    path = _write(f"rectipose_kernel_{key}", source)
+    args = [str(path)] + [str(shapes[k]) for k in ("dof", "m", "nseg", "dim")]
+    return subprocess.Popen(
+        [sys.executable, "-m", "rectipose.rectify._codegen", *args],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+
+
+def empty_call(dof: int, m: int, nseg: int, dim: int, mat: np.ndarray, white: tuple) -> tuple:
+    """Arguments of a generated kernel's call with no rows (compiles it for the real calls' types).
+
+    The inputs are read-only, as ``rectify.fast`` passes them.
+    """
+    inputs = [np.empty((0, dof)), np.zeros((1, m)), np.ones((1, nseg))]
+    for a in inputs:
+        a.flags.writeable = False
+    return (
+        *inputs,
+        -1.0,
+        1e-9,
+        1e-9,
+        mat,
+        *white,
+        1,
+        np.empty((0, dof)),
+        np.empty((0, nseg + 1, dim)),
+        np.empty(0, dtype=np.int64),
+        np.empty(0),
+        np.empty(0),
+        np.empty(0, dtype=np.int8),
+    )
+
+
+def _main(argv: list[str]) -> int:
+    """``python -m rectipose.rectify._codegen PATH DOF M NSEG DIM``: compile one generated kernel."""
+    path = Path(argv[0])
+    dof, m, nseg, dim = (int(v) for v in argv[1:5])
+    spec = importlib.util.spec_from_file_location(path.stem, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[path.stem] = module
+    spec.loader.exec_module(module)
+    white = (np.arange(dof, dtype=np.int64), np.arange(dof, dtype=np.int64), np.ones(dof))
+    module.rows(*empty_call(dof, m, nseg, dim, np.eye(dof), white))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(_main(sys.argv[1:]))

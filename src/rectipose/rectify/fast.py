@@ -71,8 +71,7 @@ _UNSET = object()
 _kernels: Any = _UNSET
 _lock = threading.Lock()
 _pool: ThreadPoolExecutor | None = None
-_compiler: ThreadPoolExecutor | None = None
-_compiling: dict[str, Any] = {}
+_compiling: dict[str, Any] = {}  # source -> the process compiling it
 _n_threads: int | None = None
 _descriptions: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _covariances: dict[Any, _Covariance] = {}
@@ -258,6 +257,7 @@ class _Prepared(NamedTuple):
     point_idx: np.ndarray
     names: tuple[str, ...] | None
     batch: tuple[int, ...]
+    prediction: np.ndarray  # theta0 as the caller's array (``theta0`` is its read-only view)
 
 
 def _prepare(linkage: Any, theta: Any, target: Any, cov: Any, point: Any, lengths: Any, tol: Any):
@@ -328,7 +328,27 @@ def _prepare(linkage: Any, theta: Any, target: Any, cov: Any, point: Any, length
         targets = np.ascontiguousarray(np.concatenate(parts, axis=1))
     if lengths is not None:
         lens = _rows(lens, batch, n)
-    return _Prepared(desc, covariance, theta0, targets, lens, _point_array(desc, idx), names, batch)
+    # read-only views: the kernels only read their inputs, and one array type (Numba types a read-only
+    # array apart) means one compiled signature whatever the caller passes (default lengths are read-only)
+    return _Prepared(
+        desc,
+        covariance,
+        _readonly(theta0),
+        _readonly(targets),
+        _readonly(lens),
+        _point_array(desc, idx),
+        names,
+        batch,
+        theta0,
+    )
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    if not a.flags.writeable:
+        return a
+    view = a.view()
+    view.flags.writeable = False
+    return view
 
 
 def _run(kernel: Any, prep: _Prepared, middle: tuple, outs: tuple) -> None:
@@ -541,31 +561,62 @@ def _specialised_args(
             source = write(linkage, points, linkage.dim, bool(diagonal))
             entry = gen[key] = _Pending(source, _codegen.compiled(source))
         if not entry.compiled and mode != "1":
-            # rows seen by this process: a table streamed in chunks counts as one large batch
-            entry.rows += prep.theta0.shape[0]
-            if entry.rows >= SPECIALISE_MIN_ROWS:
-                _compile_later(gen, key, entry.source, prep, method)
-            return None
+            child = _compiling.get(entry.source)
+            if child is not None and child.poll() is not None:  # compiled elsewhere (or failed there)
+                entry.compiled = _codegen.compiled(entry.source)
+            if not entry.compiled:
+                # rows seen by this process: a table streamed in chunks counts as one large batch
+                entry.rows += prep.theta0.shape[0]
+                if entry.rows >= SPECIALISE_MIN_ROWS and child is None:
+                    _compile_later(entry.source, prep, method)
+                return None
         entry = _ready(gen, key, entry.source, _empty_call(prep, method))
         if entry is None:
             return None
     return entry, _generated_middle(prep, method, max_iter, tol)
 
 
-def _compile_later(gen: dict, key: tuple, source: str, prep: _Prepared, method: str) -> None:
-    """Compile a generated kernel on a background thread (once); calls after it is done use it."""
-    global _compiler
+def _compile_later(source: str, prep: _Prepared, method: str) -> None:
+    """Compile a generated kernel in another process (once); calls after it is done use it.
+
+    Numba's compiler holds a process-wide lock and mostly the GIL for the tens
+    of seconds it takes, so compiling here would stall this process's other
+    Numba calls; a child process keeps it out of the way (and finishes even
+    if this program ends first).
+    """
+    from . import _codegen
+
+    shapes = {
+        "dof": prep.theta0.shape[1],
+        "m": prep.targets.shape[1],
+        "nseg": prep.lens.shape[1],
+        "dim": prep.targets.shape[1] // prep.point_idx.shape[0],
+    }
     with _lock:
         if source in _compiling:
             return
-        if _compiler is None:
-            _compiler = ThreadPoolExecutor(max_workers=1, thread_name_prefix="rectipose-compile")
-        empty = _empty_call(prep, method)
-        _compiling[source] = _compiler.submit(_compile, gen, key, source, empty)
+        try:
+            _compiling[source] = _codegen.compile_elsewhere(source, shapes)
+        except OSError as exc:  # no writable cache directory, or no process to spare
+            warnings.warn(
+                f"rectipose: cannot compile generated kernels ({exc}); using the generic kernel", stacklevel=4
+            )
+            _compiling[source] = _FAILED
 
 
-def _compile(gen: dict, key: tuple, source: str, empty: tuple) -> bool:
-    return _ready(gen, key, source, empty) is not None
+class _Failed:
+    """A compile that could not start (``poll`` and ``wait`` as a finished process that failed)."""
+
+    returncode = 1
+
+    def poll(self) -> int:
+        return 1
+
+    def wait(self, timeout: float | None = None) -> int:
+        return 1
+
+
+_FAILED = _Failed()
 
 
 def _ready(gen: dict, key: tuple, source: str, empty: tuple) -> Any:
@@ -599,28 +650,13 @@ def _ready(gen: dict, key: tuple, source: str, empty: tuple) -> Any:
 
 def _empty_call(prep: _Prepared, method: str) -> tuple:
     """Arguments of a generated kernel's call with no rows, typed as the calls of ``prep``."""
+    from . import _codegen
+
     cov = prep.cov
-    dof = prep.theta0.shape[1]
-    n_points = prep.desc.directions.shape[0] + 1
     dim = prep.targets.shape[1] // prep.point_idx.shape[0]
     mat = cov.cov if method == "paper" else cov.factor
-    return (
-        np.empty((0, dof)),
-        np.zeros((1, prep.targets.shape[1])),
-        np.ones((1, prep.lens.shape[1])),
-        -1.0,
-        RELATIVE_TOL,
-        KKT_TOL,
-        mat,
-        *cov.white_nonzeros,
-        1,
-        np.empty((0, dof)),
-        np.empty((0, n_points, dim)),
-        np.empty(0, dtype=np.int64),
-        np.empty(0),
-        np.empty(0),
-        np.empty(0, dtype=np.int8),
-    )
+    m, nseg = prep.targets.shape[1], prep.lens.shape[1]
+    return _codegen.empty_call(prep.theta0.shape[1], m, nseg, dim, mat, cov.white_nonzeros)
 
 
 def precompile(
@@ -675,21 +711,18 @@ def _first_row(target: Any, dim: int) -> np.ndarray:
 
 
 def wait_for_compiles(timeout: float | None = None) -> bool:
-    """Wait until the kernels being compiled in the background are ready; whether all compiled."""
+    """Wait for the kernels being compiled in other processes; whether all of them compiled."""
     with _lock:
-        futures = list(_compiling.values())
-    ok = True
-    for future in futures:
-        ok = bool(future.result(timeout=timeout)) and ok
-    return ok
+        children = list(_compiling.values())
+    return all(child.wait(timeout=timeout) == 0 for child in children)
 
 
 def _subset(prep: _Prepared, rows: np.ndarray) -> _Prepared:
     """The prepared call restricted to ``rows``."""
     return prep._replace(
-        theta0=prep.theta0[rows],
-        targets=prep.targets[rows] if prep.targets.shape[0] > 1 else prep.targets,
-        lens=prep.lens[rows] if prep.lens.shape[0] > 1 else prep.lens,
+        theta0=_readonly(prep.theta0[rows]),
+        targets=_readonly(prep.targets[rows]) if prep.targets.shape[0] > 1 else prep.targets,
+        lens=_readonly(prep.lens[rows]) if prep.lens.shape[0] > 1 else prep.lens,
     )
 
 
@@ -760,7 +793,7 @@ def _solve(kernels, linkage, prep, theta, target, cov, point, lengths, method, m
         distance=dist_out.reshape(batch),
         status=status.reshape(batch),
         method=method,
-        prediction=prep.theta0.reshape(batch + (dof,)),
+        prediction=prep.prediction.reshape(batch + (dof,)),
         _extra=_LazyExtra(
             build,
             backend="numba",
