@@ -93,6 +93,14 @@ def with_bad_rows(linkage, pred, target, rng):
     return pred, target
 
 
+def assert_one_signature(linkage):
+    """Every generated kernel of ``linkage`` was compiled once, for the types its calls pass."""
+    kernels = [k for k in fast._descriptions[linkage].generated.values() if callable(k)]
+    assert kernels
+    for kernel in kernels:
+        assert len(kernel.signatures) == 1, kernel.signatures
+
+
 def solve(monkeypatch, mode, *args, **kw):
     monkeypatch.setenv("RECTIPOSE_SPECIALISE", mode)
     return rectify(*args, backend="numba" if mode != "numpy" else "numpy", **kw)
@@ -155,6 +163,7 @@ def test_kernels_compile_in_the_background_after_many_postures(monkeypatch, tmp_
     assert any((tmp_path / "kernels" / "__pycache__").glob("*.nbi"))
     after = rectify(linkage, pred, target)
     assert after._extra["kernel"] == "generated"
+    assert_one_signature(linkage)  # what the child compiled is what the calls use
     for name in FIELDS:
         np.testing.assert_array_equal(getattr(after, name), getattr(large, name), err_msg=name)
     # now compiled, a fresh linkage object takes it even for a small batch; "0" turns it off
@@ -173,6 +182,8 @@ def test_precompile_readies_the_kernels_of_a_call(monkeypatch):
     rng = np.random.default_rng(8)
     _, pred, target, _, _ = seated_reach(rng, N)
     assert rectify(linkage, pred, target, cov, method="exact")._extra["kernel"] == "generated"
+    assert rectify(linkage, pred, target, cov, method="paper")._extra["kernel"] == "generated"
+    assert_one_signature(linkage)
     # a call the generated kernels do not take (an angle with no variance: fewer whitened angles),
     # and bad arguments
     frozen = cov.copy()

@@ -25,8 +25,9 @@ A generated kernel compiles once per machine (Numba caches it on disk with
 its source). Once a process has rectified ``SPECIALISE_MIN_ROWS`` postures
 for a kernel that is not compiled yet (in batches of at least
 ``SERIAL_BELOW``: one large batch, or a table streamed in chunks), it starts
-compiling it on a background thread, and runs on the generic kernel
-meanwhile; :func:`precompile` compiles it now.
+compiling it in a child process (out of the way of this process's Numba
+calls), and runs on the generic kernel meanwhile; :func:`precompile`
+compiles it now, in this process.
 ``RECTIPOSE_SPECIALISE=0`` turns the generated kernels off, ``=1`` compiles
 them for any batch of ``SERIAL_BELOW`` postures or more.
 
@@ -64,7 +65,7 @@ CHUNK = 16384
 #: Batches smaller than twice this run in the calling thread (and never in a generated kernel).
 SERIAL_BELOW = 2048
 #: After this many postures (in batches of ``SERIAL_BELOW`` or more) a kernel generated for their
-#: linkage, if not compiled yet, starts compiling in the background.
+#: linkage, if not compiled yet, starts compiling in a child process.
 SPECIALISE_MIN_ROWS = 100_000
 
 _UNSET = object()
@@ -257,7 +258,6 @@ class _Prepared(NamedTuple):
     point_idx: np.ndarray
     names: tuple[str, ...] | None
     batch: tuple[int, ...]
-    prediction: np.ndarray  # theta0 as the caller's array (``theta0`` is its read-only view)
 
 
 def _prepare(linkage: Any, theta: Any, target: Any, cov: Any, point: Any, lengths: Any, tol: Any):
@@ -328,22 +328,15 @@ def _prepare(linkage: Any, theta: Any, target: Any, cov: Any, point: Any, length
         targets = np.ascontiguousarray(np.concatenate(parts, axis=1))
     if lengths is not None:
         lens = _rows(lens, batch, n)
-    # read-only views: the kernels only read their inputs, and one array type (Numba types a read-only
-    # array apart) means one compiled signature whatever the caller passes (default lengths are read-only)
-    return _Prepared(
-        desc,
-        covariance,
-        _readonly(theta0),
-        _readonly(targets),
-        _readonly(lens),
-        _point_array(desc, idx),
-        names,
-        batch,
-        theta0,
-    )
+    return _Prepared(desc, covariance, theta0, targets, lens, _point_array(desc, idx), names, batch)
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
+    """``a`` as a read-only view (or ``a``, if read-only already).
+
+    Generated kernels take read-only inputs only: Numba types a read-only
+    array apart, so this is one compiled signature whatever the caller passes.
+    """
     if not a.flags.writeable:
         return a
     view = a.view()
@@ -351,9 +344,9 @@ def _readonly(a: np.ndarray) -> np.ndarray:
     return view
 
 
-def _run(kernel: Any, prep: _Prepared, middle: tuple, outs: tuple) -> None:
+def _run(kernel: Any, inputs: tuple, middle: tuple, outs: tuple) -> None:
     """Run ``kernel(theta0, targets, lens, *middle, *outs)`` over all rows, chunked on threads."""
-    theta0, targets, lens = prep.theta0, prep.targets, prep.lens
+    theta0, targets, lens = inputs
     n = theta0.shape[0]
     threads = _threads()
     if n < 2 * SERIAL_BELOW or threads == 1:
@@ -699,7 +692,8 @@ def precompile(
         return False
     kernel, middle = _kernel_args(kernels, prep, method, linkage.dim, 1, None)
     empty = _empty_call(prep, method)
-    kernel(empty[0], empty[1], empty[2], *middle, *empty[11:])  # the generic kernel, for the hard rows
+    # the generic kernel (for the rows the generated one hands on), with inputs typed as the calls'
+    kernel(prep.theta0[:0], prep.targets, prep.lens, *middle, *empty[11:])
     return _specialised_args(linkage, prep, method, 1, None, mode="1") is not None
 
 
@@ -720,9 +714,9 @@ def wait_for_compiles(timeout: float | None = None) -> bool:
 def _subset(prep: _Prepared, rows: np.ndarray) -> _Prepared:
     """The prepared call restricted to ``rows``."""
     return prep._replace(
-        theta0=_readonly(prep.theta0[rows]),
-        targets=_readonly(prep.targets[rows]) if prep.targets.shape[0] > 1 else prep.targets,
-        lens=_readonly(prep.lens[rows]) if prep.lens.shape[0] > 1 else prep.lens,
+        theta0=prep.theta0[rows],
+        targets=prep.targets[rows] if prep.targets.shape[0] > 1 else prep.targets,
+        lens=prep.lens[rows] if prep.lens.shape[0] > 1 else prep.lens,
     )
 
 
@@ -744,17 +738,18 @@ def _solve(kernels, linkage, prep, theta, target, cov, point, lengths, method, m
     generic_rows = n
     if special is None:
         kernel, middle = _kernel_args(kernels, prep, method, dim, max_iter, tol)
-        _run(kernel, prep, middle, outs)
+        _run(kernel, prep[2:5], middle, outs)
     else:
         # the generated kernel takes the common path; the generic one finishes the rest
-        _run(special[0], prep, special[1], outs)
+        ro = (_readonly(prep.theta0), _readonly(prep.targets), _readonly(prep.lens))
+        _run(special[0], ro, special[1], outs)
         generic_rows = 0
         if state[0] if n == 1 else state.any():
             rest = np.flatnonzero(state)
             generic_rows = rest.size
             kernel, middle = _kernel_args(kernels, prep, method, dim, max_iter, tol)
             sub = tuple(out[rest] for out in outs)
-            _run(kernel, _subset(prep, rest), middle, sub)
+            _run(kernel, _subset(prep, rest)[2:5], middle, sub)
             for out, part in zip(outs, sub):
                 out[rest] = part
     converged = state == 0
@@ -793,7 +788,7 @@ def _solve(kernels, linkage, prep, theta, target, cov, point, lengths, method, m
         distance=dist_out.reshape(batch),
         status=status.reshape(batch),
         method=method,
-        prediction=prep.prediction.reshape(batch + (dof,)),
+        prediction=prep.theta0.reshape(batch + (dof,)),
         _extra=_LazyExtra(
             build,
             backend="numba",
