@@ -312,21 +312,29 @@ def _small_solve(em: _Emitter, A: list, c: list, m: int) -> tuple[list, str]:
     return y, ok
 
 
-def _chol_solve(em: _Emitter, L: list, rhs: list, m: int) -> list:
-    """Solve ``L L^T y = rhs``."""
+def _forward_subst(em: _Emitter, L: list, rhs: list, m: int) -> list:
     u: list[Any] = []
     for i in range(m):
         acc = rhs[i]
         for k in range(i):
             acc = em.sub(acc, em.mul(L[i][k], u[k]))
         u.append(em.mul(acc, L[i][i]))
+    return u
+
+
+def _back_subst(em: _Emitter, L: list, rhs: list, m: int) -> list:
     y: list[Any] = [0.0] * m
     for i in range(m - 1, -1, -1):
-        acc = u[i]
+        acc = rhs[i]
         for k in range(i + 1, m):
             acc = em.sub(acc, em.mul(L[k][i], y[k]))
         y[i] = em.mul(acc, L[i][i])
     return y
+
+
+def _chol_solve(em: _Emitter, L: list, rhs: list, m: int) -> list:
+    """Solve ``L L^T y = rhs`` (``L`` with reciprocals on its diagonal, as ``_kernels._chol_solve``)."""
+    return _back_subst(em, L, _forward_subst(em, L, rhs, m), m)
 
 
 # ---------------------------------------------------------------------------- the kernels' frame
@@ -635,26 +643,6 @@ def _norm(em: _Emitter, xs: list) -> str:
     for v in xs:
         sq = em.add(sq, em.mul(v, v))
     return em.let(f"math.sqrt({_lit(sq)})")
-
-
-def _forward_subst(em: _Emitter, L: list, rhs: list, m: int) -> list:
-    u: list[Any] = []
-    for i in range(m):
-        acc = rhs[i]
-        for k in range(i):
-            acc = em.sub(acc, em.mul(L[i][k], u[k]))
-        u.append(em.mul(acc, L[i][i]))
-    return u
-
-
-def _back_subst(em: _Emitter, L: list, rhs: list, m: int) -> list:
-    y: list[Any] = [0.0] * m
-    for i in range(m - 1, -1, -1):
-        acc = rhs[i]
-        for k in range(i + 1, m):
-            acc = em.sub(acc, em.mul(L[k][i], y[k]))
-        y[i] = em.mul(acc, L[i][i])
-    return y
 
 
 def _theta(em: _Emitter, dof: int, z: list, diagonal: bool) -> list[str]:
