@@ -45,8 +45,6 @@ LANES = 8
 _lock = threading.Lock()
 _modules: dict[str, Any] = {}
 
-Value = "float | str"
-
 
 class _Emitter:
     """Writes assignments of simplified scalar expressions (constants folded, zero terms dropped)."""
@@ -60,11 +58,6 @@ class _Emitter:
         name = f"{self.prefix}{self.count}"
         self.count += 1
         self.lines.append(f"{name} = {expr}")
-        return name
-
-    def name(self, name: str, value: Any) -> str:
-        """Bind ``value`` to ``name`` (a variable the caller reads later)."""
-        self.lines.append(f"{name} = {_lit(value)}")
         return name
 
     def mul(self, a: Any, b: Any) -> Any:
@@ -175,10 +168,7 @@ def _evaluate(em: _Emitter, linkage: Any, theta: list[str], points: tuple[int, .
         em.lines.append(f"s{tag}{k}, c{tag}{k} = _sincos({t})")
     P, W = _chain(em, linkage, tag)
     c = [em.sub(P[j][x], f"TG[{q * dim + x}, b]") for q, j in enumerate(points) for x in range(dim)]
-    sq: Any = 0.0
-    for v in c:
-        sq = em.add(sq, em.mul(v, v))
-    miss = em.let(f"math.sqrt({_lit(sq)})")
+    miss = _norm(em, c)
     big = " and ".join(f"abs({t}) < _BIG_ANGLE" for t in theta)
     return P, W, c, miss, big
 
@@ -228,6 +218,14 @@ def _jacobian(em: _Emitter, linkage: Any, P: list, W: list, points: tuple[int, .
 
 
 # ---------------------------------------------------------------------------- small linear algebra
+
+
+def _norm(em: _Emitter, xs: list) -> str:
+    """``|x|``: the squares summed left to right, then the square root (``_kernels._norm``)."""
+    sq: Any = 0.0
+    for v in xs:
+        sq = em.add(sq, em.mul(v, v))
+    return em.let(f"math.sqrt({_lit(sq)})")
 
 
 def _cholesky(em: _Emitter, A: list, m: int) -> tuple[list, list, list]:
@@ -638,13 +636,6 @@ def paper_source(linkage: Any, points: tuple[int, ...], dim: int, diagonal: bool
 # ---------------------------------------------------------------------------- the exact kernel
 
 
-def _norm(em: _Emitter, xs: list) -> str:
-    sq: Any = 0.0
-    for v in xs:
-        sq = em.add(sq, em.mul(v, v))
-    return em.let(f"math.sqrt({_lit(sq)})")
-
-
 def _theta(em: _Emitter, dof: int, z: list, diagonal: bool) -> list[str]:
     """``theta~ + L z`` (``L`` diagonal: ``lf{k}``; dense: ``lf{k}_{s}``), as ``_kernels._theta_of``."""
     out = []
@@ -921,29 +912,39 @@ def cache_dir() -> Path:
     return Path(base) / "rectipose"
 
 
+def _module_name(source: str) -> str:
+    """The generated module's name: its source's hash (so a changed kernel is a new file and cache)."""
+    return "rectipose_kernel_" + hashlib.sha256(source.encode()).hexdigest()[:20]
+
+
+def _kernel_dirs() -> list[Path]:
+    """Where generated modules may be: the cache directory, else a per-user temporary one."""
+    user = getattr(os, "getuid", lambda: "user")()
+    return [cache_dir() / "kernels", Path(tempfile.gettempdir()) / f"rectipose-{user}" / "kernels"]
+
+
 def load(source: str) -> Any:
     """Import the generated module with this source (written to the cache directory once)."""
-    key = hashlib.sha256(source.encode()).hexdigest()[:20]
-    module = _modules.get(key)
+    name = _module_name(source)
+    module = _modules.get(name)
     if module is not None:
         return module
     with _lock:
-        module = _modules.get(key)
+        module = _modules.get(name)
         if module is not None:
             return module
-        name = f"rectipose_kernel_{key}"
         path = _write(name, source)
         spec = importlib.util.spec_from_file_location(name, path)
         module = importlib.util.module_from_spec(spec)
         sys.modules[name] = module
         spec.loader.exec_module(module)
-        _modules[key] = module
+        _modules[name] = module
         return module
 
 
 def _write(name: str, source: str) -> Path:
-    for folder in (cache_dir(), Path(tempfile.gettempdir()) / f"rectipose-{os.getuid()}"):
-        path = folder / "kernels" / f"{name}.py"
+    for folder in _kernel_dirs():
+        path = folder / f"{name}.py"
         try:
             if path.is_file() and path.read_text() == source:
                 return path
@@ -959,14 +960,12 @@ def _write(name: str, source: str) -> Path:
 
 def compiled(source: str) -> bool:
     """Whether the kernel with this source is loaded in this process or in Numba's on-disk cache."""
-    key = hashlib.sha256(source.encode()).hexdigest()[:20]
-    if key in _modules:
+    name = _module_name(source)
+    if name in _modules:
         return True
-    name = f"rectipose_kernel_{key}"
-    for folder in (cache_dir(), Path(tempfile.gettempdir()) / f"rectipose-{os.getuid()}"):
-        cache = folder / "kernels" / "__pycache__"
+    for folder in _kernel_dirs():
         try:
-            if any(cache.glob(f"{name}.*.nbi")):
+            if any((folder / "__pycache__").glob(f"{name}.*.nbi")):
                 return True
         except OSError:
             continue
@@ -986,8 +985,7 @@ def compile_elsewhere(source: str, shapes: dict[str, int]) -> subprocess.Popen:
     The child outlives a parent that ends first, so the next process finds it.
     ``shapes`` gives ``dof``, ``m`` (constraint rows), ``nseg`` and ``dim``.
     """
-    key = hashlib.sha256(source.encode()).hexdigest()[:20]
-    path = _write(f"rectipose_kernel_{key}", source)
+    path = _write(_module_name(source), source)
     args = [str(path)] + [str(shapes[k]) for k in ("dof", "m", "nseg", "dim")]
     return subprocess.Popen(
         [sys.executable, "-m", "rectipose.rectify._codegen", *args],
