@@ -516,7 +516,10 @@ def _loaded_args(linkage: Any, prep: _Prepared, method: str, max_iter: int, tol:
         kernel = None if key is None else prep.desc.generated.get(key)
         if not callable(kernel):
             return None
-        hit = prep.desc.loaded[fast_key] = (prep.cov, kernel)
+        loaded = prep.desc.loaded
+        if len(loaded) >= 4 * _MAX_COVARIANCES:  # one entry per covariance seen: bounded as their cache
+            loaded.clear()
+        hit = loaded[fast_key] = (prep.cov, kernel)
     return hit[1], _generated_middle(prep, method, max_iter, tol)
 
 
@@ -711,6 +714,11 @@ def wait_for_compiles(timeout: float | None = None) -> bool:
     return all(child.wait(timeout=timeout) == 0 for child in children)
 
 
+def _inputs(prep: _Prepared) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The per-posture inputs a kernel takes first: ``theta0``, ``targets``, ``lens``."""
+    return prep.theta0, prep.targets, prep.lens
+
+
 def _subset(prep: _Prepared, rows: np.ndarray) -> _Prepared:
     """The prepared call restricted to ``rows``."""
     return prep._replace(
@@ -738,18 +746,17 @@ def _solve(kernels, linkage, prep, theta, target, cov, point, lengths, method, m
     generic_rows = n
     if special is None:
         kernel, middle = _kernel_args(kernels, prep, method, dim, max_iter, tol)
-        _run(kernel, prep[2:5], middle, outs)
+        _run(kernel, _inputs(prep), middle, outs)
     else:
         # the generated kernel takes the common path; the generic one finishes the rest
-        ro = (_readonly(prep.theta0), _readonly(prep.targets), _readonly(prep.lens))
-        _run(special[0], ro, special[1], outs)
+        _run(special[0], tuple(_readonly(a) for a in _inputs(prep)), special[1], outs)
         generic_rows = 0
         if state[0] if n == 1 else state.any():
             rest = np.flatnonzero(state)
             generic_rows = rest.size
             kernel, middle = _kernel_args(kernels, prep, method, dim, max_iter, tol)
             sub = tuple(out[rest] for out in outs)
-            _run(kernel, _subset(prep, rest)[2:5], middle, sub)
+            _run(kernel, _inputs(_subset(prep, rest)), middle, sub)
             for out, part in zip(outs, sub):
                 out[rest] = part
     converged = state == 0
