@@ -32,7 +32,7 @@ def seated_reach(rng, n):
     sd = np.deg2rad([1, 1, 2, 2, 2, 3, 3])
     true = np.deg2rad([-15.0, 2.0, 10.0, 45.0, 10.0, 30.0, 70.0]) + 0.1 * rng.normal(size=(n, 7))
     pred = true + sd * rng.standard_normal((n, 7))
-    return linkage, pred, linkage.forward(true)[:, -1], np.diag(sd**2), {}
+    return linkage, pred, linkage.forward(true)[:, -1], np.diag(sd**2)
 
 
 def general_chain(rng, n):
@@ -59,14 +59,14 @@ def general_chain(rng, n):
     true = 0.5 * rng.normal(size=(n, 7))
     pred = true + rng.multivariate_normal(np.zeros(7), cov, size=n)
     pts = linkage.forward(true)
-    return linkage, pred, {"p2": pts[:, 2], "p4": pts[:, 4]}, cov, {}
+    return linkage, pred, {"p2": pts[:, 2], "p4": pts[:, 4]}, cov
 
 
 def planar(rng, n):
     linkage = models.planar_arm([300.0, 250.0, 180.0])
     true = np.deg2rad([30.0, 40.0, 20.0]) + 0.2 * rng.normal(size=(n, 3))
     pred = true + np.deg2rad(3.0) * rng.standard_normal((n, 3))
-    return linkage, pred, linkage.forward(true)[:, -1], covariance.isotropic(3, np.deg2rad(3.0)), {}
+    return linkage, pred, linkage.forward(true)[:, -1], covariance.isotropic(3, np.deg2rad(3.0))
 
 
 CONFIGS = {"seated_reach": seated_reach, "general_chain": general_chain, "planar": planar}
@@ -110,7 +110,7 @@ def solve(monkeypatch, mode, *args, **kw):
 @pytest.mark.parametrize("config", sorted(CONFIGS))
 def test_generated_kernel_equals_generic_kernel_bit_for_bit_and_the_reference(monkeypatch, config, method):
     rng = np.random.default_rng(11)
-    linkage, pred, target, cov, _ = CONFIGS[config](rng, N)
+    linkage, pred, target, cov = CONFIGS[config](rng, N)
     pred, target = with_bad_rows(linkage, pred, target, rng)
     gen = solve(monkeypatch, "1", linkage, pred, target, cov, method=method)
     generic = solve(monkeypatch, "0", linkage, pred, target, cov, method=method)
@@ -129,7 +129,7 @@ def test_generated_kernel_equals_generic_kernel_bit_for_bit_and_the_reference(mo
 @pytest.mark.parametrize("method", ["paper", "exact"])
 def test_per_posture_lengths_and_one_target_for_all(monkeypatch, method):
     rng = np.random.default_rng(5)
-    linkage, pred, target, cov, _ = seated_reach(rng, N)
+    linkage, pred, target, cov = seated_reach(rng, N)
     lengths = linkage.lengths * rng.uniform(0.9, 1.1, size=(N, linkage.n_segments))
     gen = solve(monkeypatch, "1", linkage, pred, target[0], cov, method=method, lengths=lengths)
     ref = rectify(linkage, pred, target[0], cov, method=method, lengths=lengths, backend="numpy")
@@ -180,7 +180,7 @@ def test_precompile_readies_the_kernels_of_a_call(monkeypatch):
     for method in ("paper", "exact"):
         assert rectipose.precompile(linkage, np.zeros(3), cov, method=method)
     rng = np.random.default_rng(8)
-    _, pred, target, _, _ = seated_reach(rng, N)
+    _, pred, target, _ = seated_reach(rng, N)
     assert rectify(linkage, pred, target, cov, method="exact")._extra["kernel"] == "generated"
     assert rectify(linkage, pred, target, cov, method="paper")._extra["kernel"] == "generated"
     assert_one_signature(linkage)
@@ -204,7 +204,7 @@ def test_unwritable_cache_falls_back_to_the_generic_kernel(monkeypatch):
     monkeypatch.setenv("RECTIPOSE_SPECIALISE", "1")
     monkeypatch.setattr(_codegen, "load", refuse)
     rng = np.random.default_rng(4)
-    linkage, pred, target, cov, _ = planar(rng, N)
+    linkage, pred, target, cov = planar(rng, N)
     linkage = models.planar_arm([320.0, 250.0, 180.0])
     with pytest.warns(UserWarning, match="cannot write generated kernels"):
         res = rectify(linkage, pred, target, cov)
@@ -228,7 +228,7 @@ def test_generated_source_folds_the_linkage_constants():
 def test_single_postures_take_a_loaded_kernel_bit_for_bit(monkeypatch, method):
     """Once loaded, a generated kernel also takes small batches and single postures (same bits)."""
     rng = np.random.default_rng(9)
-    linkage, pred, target, cov, _ = seated_reach(rng, 6)
+    linkage, pred, target, cov = seated_reach(rng, 6)
     pred[5, 2] = np.nan
     assert rectipose.precompile(linkage, target, cov, method=method)
     for i in range(6):
@@ -252,7 +252,7 @@ def test_a_kernel_that_fails_to_compile_falls_back_to_the_generic_kernel(monkeyp
     monkeypatch.setenv("RECTIPOSE_SPECIALISE", "1")
     monkeypatch.setattr(_codegen, "load", lambda source: Broken)
     rng = np.random.default_rng(6)
-    linkage, pred, target, cov, _ = planar(rng, N)
+    linkage, pred, target, cov = planar(rng, N)
     linkage = models.planar_arm([330.0, 250.0, 180.0])
     with pytest.warns(UserWarning, match="failed to compile"):
         res = rectify(linkage, pred, target, cov, method="exact")
