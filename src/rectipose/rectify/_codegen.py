@@ -39,8 +39,12 @@ from typing import Any
 
 import numpy as np
 
-#: Postures per block of a generated kernel.
-LANES = 8
+#: Postures per block of a generated kernel: one AVX2 vector of doubles. (Eight lanes, two
+#: vectors, were 5-10% slower: more intermediates than registers, and more lanes idle while
+#: the slowest posture of the block converges.) Every lane loop that computes runs over all
+#: ``LANES`` (unused lanes of the last block compute on stale inputs and are not stored), so
+#: every posture takes the same vector code wherever it sits in a batch.
+LANES = 4
 
 _lock = threading.Lock()
 _modules: dict[str, Any] = {}
@@ -384,7 +388,7 @@ def rows(theta0, targets, lens, tol_user, rel_tol, kkt_tol, mat, w_row, w_col, w
             for k in range({nseg}):
                 for b in range(nb):
                     S[({LN} + k) * L + b] = lens[start + b, k]
-        for b in range(nb):
+        for b in range(L):
 {first}
         for _pass in range(_FAST_MAX_ITER + 1):
             count = 0
@@ -392,7 +396,7 @@ def rows(theta0, targets, lens, tol_user, rel_tol, kkt_tol, mat, w_row, w_col, w
                 count += 1 if S[{ST} * L + b] == ACTIVE else 0
             if count == 0:
                 break
-            for b in range(nb):
+            for b in range(L):
 {body}
         for k in range({dof}):
             for b in range(nb):
@@ -405,22 +409,24 @@ def rows(theta0, targets, lens, tol_user, rel_tol, kkt_tol, mat, w_row, w_col, w
             it_out[start + b] = np.int64(S[{IT} * L + b])
             res_out[start + b] = S[{MS} * L + b]
             state_out[start + b] = 0 if S[{ST} * L + b] == DONE else 1
-        for b in range(nb):
+        for b in range(L):
             S[{DS} * L + b] = 0.0
             S[{DA} * L + b] = 0.0
         cur = -1
         for e in range(w_row.shape[0]):
             if w_row[e] != cur:
-                for b in range(nb):
+                for b in range(L):
                     S[{DS} * L + b] += S[{DA} * L + b] * S[{DA} * L + b]
                     S[{DA} * L + b] = 0.0
                 cur = w_row[e]
             w = w_val[e]
             kk = w_col[e]
-            for b in range(nb):
+            for b in range(L):
                 S[{DA} * L + b] += w * (S[({TH} + kk) * L + b] - S[({TH0} + kk) * L + b])
+        for b in range(L):
+            S[{DS} * L + b] = math.sqrt(S[{DS} * L + b] + S[{DA} * L + b] * S[{DA} * L + b])
         for b in range(nb):
-            dist_out[start + b] = math.sqrt(S[{DS} * L + b] + S[{DA} * L + b] * S[{DA} * L + b])
+            dist_out[start + b] = S[{DS} * L + b]
 '''
 
 _VECTORS = ("TH0", "TH", "Z", "TG", "LN", "PT", "EV")

@@ -728,6 +728,11 @@ def _subset(prep: _Prepared, rows: np.ndarray) -> _Prepared:
     )
 
 
+def _flagged(state: np.ndarray) -> np.ndarray:
+    """Rows whose state is not 0 (``nonzero`` of a boolean array: ten times faster than of int8)."""
+    return np.flatnonzero(state != 0)
+
+
 def _solve(kernels, linkage, prep, theta, target, cov, point, lengths, method, max_iter, tol, strict):
     n = prep.theta0.shape[0]
     dof, dim = linkage.dof, linkage.dim
@@ -752,7 +757,7 @@ def _solve(kernels, linkage, prep, theta, target, cov, point, lengths, method, m
         _run(special[0], tuple(_readonly(a) for a in _inputs(prep)), special[1], outs)
         generic_rows = 0
         if state[0] if n == 1 else state.any():
-            rest = np.flatnonzero(state)
+            rest = _flagged(state)
             generic_rows = rest.size
             kernel, middle = _kernel_args(kernels, prep, method, dim, max_iter, tol)
             sub = tuple(out[rest] for out in outs)
@@ -760,7 +765,10 @@ def _solve(kernels, linkage, prep, theta, target, cov, point, lengths, method, m
             for out, part in zip(outs, sub):
                 out[rest] = part
     converged = state == 0
-    hard = np.flatnonzero(state) if (state[0] if n == 1 else state.any()) else _NO_ROWS
+    if special is not None:  # only the rows the generic kernel took can be left for NumPy
+        hard = rest[state[rest] != 0] if generic_rows else _NO_ROWS
+    else:
+        hard = _flagged(state) if (state[0] if n == 1 else state.any()) else _NO_ROWS
     width = 2
     sub = None
     if hard.size:
