@@ -50,7 +50,9 @@ import math
 import os
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
 
 #: Postures per block (structure-of-arrays width).
 BLOCK = 128
@@ -90,57 +92,59 @@ _FM = False
 # ---------------------------------------------------------------------------- elementary
 
 
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """``a * b + c`` rounded once (LLVM's ``llvm.fma``: the CPU's fused multiply-add).
+
+    Exact IEEE semantics whatever the CPU: where it has no FMA instruction,
+    LLVM calls the C library's ``fma``, slower but with the same bits. Used
+    only by name, never by LLVM's choice (no fast-math contraction), so
+    vector and scalar code round the same.
+    """
+    if not all(isinstance(t, types.Float) for t in (a, b, c)):
+        return None
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        double = ir.DoubleType()
+        fn = builder.module.declare_intrinsic("llvm.fma", [double], ir.FunctionType(double, [double] * 3))
+        a, b, c = (context.cast(builder, v, t, types.float64) for v, t in zip(args, signature.args))
+        return builder.call(fn, [a, b, c])
+
+    return sig, codegen
+
+
 @njit(inline="always", cache=_CACHE, fastmath=_FM)
 def _sincos(x):
+    """``sin(x), cos(x)``: a Cody-Waite reduction by pi/2, fdlibm's polynomials by Horner's rule.
+
+    Every step of the reduction and of the polynomials is a fused
+    multiply-add (the first is exact either way: ``k`` times the first
+    constant is exact).
+    """
     k = np.rint(x * 0.6366197723675814)
-    r = x - k * 1.5707963267341256
-    r = r - k * 6.077100506506192e-11
-    r = r - k * 2.0222662487959506e-21
+    r = _fma(-k, 1.5707963267341256, x)
+    r = _fma(-k, 6.077100506506192e-11, r)
+    r = _fma(-k, 2.0222662487959506e-21, r)
     z = r * r
-    s = r + r * z * (
-        -1.66666666666666324348e-01
-        + z
-        * (
-            8.33333333332248946124e-03
-            + z
-            * (
-                -1.98412698298579493134e-04
-                + z
-                * (
-                    2.75573137070700676789e-06
-                    + z * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10)
-                )
-            )
-        )
-    )
-    c = (
-        1.0
-        - 0.5 * z
-        + z
-        * z
-        * (
-            4.16666666666666019037e-02
-            + z
-            * (
-                -1.38888888888741095749e-03
-                + z
-                * (
-                    2.48015872894767294178e-05
-                    + z
-                    * (
-                        -2.75573143513906633035e-07
-                        + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11)
-                    )
-                )
-            )
-        )
-    )
-    q = k - 4.0 * np.floor(k * 0.25)
-    odd = (q == 1.0) | (q == 3.0)
+    p = _fma(z, 1.58969099521155010221e-10, -2.50507602534068634195e-08)
+    p = _fma(z, p, 2.75573137070700676789e-06)
+    p = _fma(z, p, -1.98412698298579493134e-04)
+    p = _fma(z, p, 8.33333333332248946124e-03)
+    p = _fma(z, p, -1.66666666666666324348e-01)
+    s = _fma(r * z, p, r)
+    q = _fma(z, -1.13596475577881948265e-11, 2.08757232129817482790e-09)
+    q = _fma(z, q, -2.75573143513906633035e-07)
+    q = _fma(z, q, 2.48015872894767294178e-05)
+    q = _fma(z, q, -1.38888888888741095749e-03)
+    q = _fma(z, q, 4.16666666666666019037e-02)
+    c = _fma(z * z, q, _fma(-0.5, z, 1.0))
+    quadrant = k - 4.0 * np.floor(k * 0.25)
+    odd = (quadrant == 1.0) | (quadrant == 3.0)
     sn = c if odd else s
     cs = s if odd else c
-    sn = -sn if q >= 2.0 else sn
-    cs = -cs if (q == 1.0) | (q == 2.0) else cs
+    sn = -sn if quadrant >= 2.0 else sn
+    cs = -cs if (quadrant == 1.0) | (quadrant == 2.0) else cs
     return sn, cs
 
 
