@@ -8,7 +8,7 @@ source: forward kinematics, Jacobian and update unrolled over the angles,
 with the linkage's constant offsets, directions and axes folded in (terms
 that are exactly zero dropped, factors that are exactly one elided). One
 posture's computation is then straight-line code on local variables, and the
-loop over the postures of a block (``LANES`` at a time) is one loop that
+loop over the postures of a block (:func:`lanes` at a time) is one loop that
 LLVM turns into SIMD code with the intermediates in registers.
 
 The generated module is written to a cache directory (``RECTIPOSE_CACHE_DIR``,
@@ -40,12 +40,15 @@ from typing import Any
 
 import numpy as np
 
-#: Postures per block of a generated kernel: one AVX2 vector of doubles. (Eight lanes, two
-#: vectors, were 5-10% slower: more intermediates than registers, and more lanes idle while
-#: the slowest posture of the block converges.) Every lane loop that computes runs over all
-#: ``LANES`` (unused lanes of the last block compute on stale inputs and are not stored), so
-#: every posture takes the same vector code wherever it sits in a batch.
-LANES = 4
+#: Postures per block of a generated kernel, by the widest vectors of the CPU Numba compiles
+#: for: one vector of doubles. With 512-bit vectors (AVX-512) LLVM is told to use them in the
+#: kernel (its X86 tuning prefers 256 bits otherwise), which took 14-15% off both kernels on
+#: the machine of the README. On AVX2, eight lanes (two vectors) were 5-10% slower than four:
+#: more intermediates than registers, and more lanes idle while the slowest posture of the
+#: block converges. Every lane loop that computes runs over all lanes (unused lanes of the last
+#: block compute on stale inputs and are not stored), so every posture takes the same vector
+#: code wherever it sits in a batch; vector width never changes IEEE results.
+WIDE_LANES, NARROW_LANES = 8, 4
 
 _lock = threading.Lock()
 _modules: dict[str, Any] = {}
@@ -352,6 +355,7 @@ from numba import njit
 from rectipose.rectify._kernels import (
     _sincos, ACTIVE, DONE, HARD, _BIG_ANGLE, _TOL_MARGIN, _ABS_MARGIN, _SAFE_RCOND, _KKT_MARGIN,
     _MERIT_MARGIN, _SLOPE_MARGIN, _CONVEX_MARGIN, _FAST_MAX_ITER, _CONTRACTION, _ARMIJO, _CONVEX_EIG,
+    _wide_vectors,
 )
 
 L = {lanes}
@@ -360,7 +364,7 @@ L = {lanes}
 @njit(nogil=True, cache=True, fastmath=False, error_model="numpy", boundscheck=False)
 def rows(theta0, targets, lens, tol_user, rel_tol, kkt_tol, mat, w_row, w_col, w_val, max_iter,
          th_out, pts_out, it_out, res_out, dist_out, state_out):
-    n = theta0.shape[0]
+{wide}    n = theta0.shape[0]
     per_t = targets.shape[0] > 1
     per_l = lens.shape[0] > 1
 {mat_loads}
@@ -450,12 +454,12 @@ def _layout(dof: int, rank: int, m: int, nseg: int, n_points: int, n_spill: int)
     return rows
 
 
-def _locate(lines: list[str], rows: dict[str, int]) -> list[str]:
-    """``TH[3, b]``, ``ST[b]``, ... as elements of the workspace ``S``."""
+def _locate(lines: list[str], rows: dict[str, int], width: int) -> list[str]:
+    """``TH[3, b]``, ``ST[b]``, ... as elements of the workspace ``S`` (``width`` lanes)."""
     out = []
     for line in lines:
-        line = _VECTOR_REF.sub(lambda mt: f"S[{(rows[mt.group(1)] + int(mt.group(2))) * LANES} + b]", line)
-        line = _SCALAR_REF.sub(lambda mt: f"S[{rows[mt.group(1)] * LANES} + b]", line)
+        line = _VECTOR_REF.sub(lambda mt: f"S[{(rows[mt.group(1)] + int(mt.group(2))) * width} + b]", line)
+        line = _SCALAR_REF.sub(lambda mt: f"S[{rows[mt.group(1)] * width} + b]", line)
         out.append(line)
     return out
 
@@ -498,6 +502,24 @@ class _Spill:
 
 
 @functools.lru_cache(maxsize=1)
+def lanes() -> int:
+    """Postures per block: ``WIDE_LANES`` where Numba compiles for AVX-512, else ``NARROW_LANES``.
+
+    Numba compiles for the host CPU unless ``NUMBA_CPU_NAME`` names another;
+    then only ``NUMBA_CPU_FEATURES`` listing ``+avx512f`` counts.
+    """
+    from numba.core import config
+
+    if config.CPU_NAME and config.CPU_NAME != "host":
+        wide = "+avx512f" in (config.CPU_FEATURES or "").split(",")
+    else:
+        import llvmlite.binding as llvm
+
+        wide = bool(llvm.get_host_cpu_features().get("avx512f", False))
+    return WIDE_LANES if wide else NARROW_LANES
+
+
+@functools.lru_cache(maxsize=1)
 def _kernels_hash() -> str:
     """Hash of ``_kernels.py``, whose helpers (``_sincos``) and constants a generated kernel imports."""
     try:
@@ -513,10 +535,12 @@ def _source(method: str, linkage: Any, dim: int, m: int, rank: int, mat_loads: l
     nseg = linkage.n_segments
     lines, n_spill = body
     rows = _layout(linkage.dof, rank, m, nseg, (nseg + 1) * dim, n_spill)
+    width = lanes()
     return _TEMPLATE.format(
         method=method,
         kernels=_kernels_hash(),
-        lanes=LANES,
+        lanes=width,
+        wide="    _wide_vectors()\n" if width == WIDE_LANES else "",
         dof=linkage.dof,
         rank=rank,
         m=m,
@@ -524,8 +548,8 @@ def _source(method: str, linkage: Any, dim: int, m: int, rank: int, mat_loads: l
         npts=nseg + 1,
         dim=dim,
         mat_loads=_indent(mat_loads, 1),
-        first=_indent(_locate(first, rows), 3),
-        body=_indent(_locate(lines, rows), 4),
+        first=_indent(_locate(first, rows, width), 3),
+        body=_indent(_locate(lines, rows, width), 4),
         **rows,
     )
 

@@ -114,6 +114,24 @@ def _fma(typingctx, a, b, c):
     return sig, codegen
 
 
+@intrinsic
+def _wide_vectors(typingctx):
+    """Let LLVM vectorise the calling function with 512-bit vectors where the CPU has them.
+
+    Sets the function attribute ``"prefer-vector-width"="512"`` (clang's
+    ``-mprefer-vector-width``) on the function that calls it: LLVM's X86
+    tuning prefers 256 bits for AVX-512 CPUs, and Numba's setting for that is
+    process-wide. (``llvmlite`` knows no string attributes, so the set is
+    extended directly.) No effect on a CPU without 512-bit vectors.
+    """
+
+    def codegen(context, builder, signature, args):
+        set.add(builder.function.attributes, '"prefer-vector-width"="512"')
+        return context.get_dummy_value()
+
+    return types.none(), codegen
+
+
 @njit(inline="always", cache=_CACHE, fastmath=_FM)
 def _sincos(x):
     """``sin(x), cos(x)``: a Cody-Waite reduction by pi/2, fdlibm's polynomials by Horner's rule.
