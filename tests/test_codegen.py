@@ -8,9 +8,12 @@ constrained points and a correlated covariance (a dense factor); a planar
 arm.
 """
 
+import hashlib
 import os
 import re
+import sys
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -222,6 +225,41 @@ def test_generated_source_folds_the_linkage_constants():
     for folded in (r"[*+-] \(0\.0\)", r"\(0\.0\) [*+-]", r"[*] \(1\.0\)", r"\(1\.0\) [*]"):
         assert re.search(folded, source) is None, folded
     assert source == _codegen.paper_source(models.seated_reach(), (4,), 3, True)
+
+
+def test_generated_source_names_the_kernels_it_imports_and_its_lane_width(monkeypatch):
+    """A changed ``_kernels.py`` (which Numba's cache cannot see) or lane width is a new kernel."""
+    from rectipose.rectify import _kernels
+
+    linkage = models.planar_arm([300.0, 250.0, 180.0])
+    source = _codegen.paper_source(linkage, (3,), 2, True)
+    digest = hashlib.sha256(Path(_kernels.__file__).read_bytes()).hexdigest()[:16]
+    assert digest in source
+    assert f"\nL = {_codegen.lanes()}\n" in source
+    monkeypatch.setattr(_codegen, "lanes", lambda: _codegen.NARROW_LANES)
+    narrow = _codegen.paper_source(linkage, (3,), 2, True)
+    assert f"\nL = {_codegen.NARROW_LANES}\n" in narrow and "_wide_vectors()\n    n = " not in narrow
+    monkeypatch.setattr(_codegen, "lanes", lambda: _codegen.WIDE_LANES)
+    wide = _codegen.paper_source(linkage, (3,), 2, True)
+    assert f"\nL = {_codegen.WIDE_LANES}\n" in wide and "_wide_vectors()\n    n = " in wide
+    assert _codegen._module_name(narrow) != _codegen._module_name(wide)
+
+
+@pytest.mark.parametrize("method", ["paper", "exact"])
+def test_narrow_lanes_give_the_same_bits(monkeypatch, method):
+    """Four lanes (CPUs without AVX-512) compute what eight do, bit for bit, bad rows included."""
+    monkeypatch.setattr(_codegen, "lanes", lambda: _codegen.NARROW_LANES)
+    rng = np.random.default_rng(12)
+    _, pred, target, cov = planar(rng, N)
+    linkage = models.planar_arm([300.0, 250.0, 180.0])  # a fresh object: its kernels are generated anew
+    pred, target = with_bad_rows(linkage, pred, target, rng)
+    narrow = solve(monkeypatch, "1", linkage, pred, target, cov, method=method)
+    generic = solve(monkeypatch, "0", linkage, pred, target, cov, method=method)
+    assert narrow._extra["kernel"] == "generated"
+    source = next(iter(fast._descriptions[linkage].generated.values())).__module__
+    assert f"\nL = {_codegen.NARROW_LANES}\n" in Path(sys.modules[source].__file__).read_text()
+    for name in FIELDS:
+        np.testing.assert_array_equal(getattr(narrow, name), getattr(generic, name), err_msg=name)
 
 
 @pytest.mark.parametrize("method", ["paper", "exact"])
