@@ -13,7 +13,7 @@ from numpy import deg2rad, rad2deg
 from . import covariance, models
 from .exceptions import RectificationError
 from .linkage import Linkage, Segment
-from .rectify import Rectification, precompile, rectify, rectify_function
+from .rectify import Rectification, precompile, rectify, rectify_function, release_memory
 from .sampling import sample
 
 __version__ = "0.1.0"
@@ -27,6 +27,7 @@ __all__ = [
     "deg2rad",
     "models",
     "precompile",
+    "release_memory",
     "rad2deg",
     "rectify",
     "rectify_function",

@@ -16,6 +16,7 @@ import numpy as np
 from .._validation import check_array
 from ..kinematics import chain, point_jacobians_of
 from ..linkage import Linkage
+from ._buffers import release_memory
 from .exact import solve_exact
 from .fast import precompile, rectify_fast
 from .limits import solve_exact_bounded
@@ -37,6 +38,7 @@ from .state import SolverState
 
 __all__ = [
     "precompile",
+    "release_memory",
     "rectify",
     "rectify_function",
     "Rectification",

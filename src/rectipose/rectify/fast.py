@@ -51,6 +51,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..kinematics import point_jacobians_of
+from . import _buffers
 from .problem import RELATIVE_TOL, Problem
 from .result import OK, Rectification, raise_if_failed
 
@@ -736,11 +737,11 @@ def _flagged(state: np.ndarray) -> np.ndarray:
 def _solve(kernels, linkage, prep, theta, target, cov, point, lengths, method, max_iter, tol, strict):
     n = prep.theta0.shape[0]
     dof, dim = linkage.dof, linkage.dim
-    th_out = np.empty((n, dof))
-    pts_out = np.empty((n, linkage.n_points, dim))
-    it_out = np.empty(n, dtype=np.int64)
-    res_out = np.empty(n)
-    dist_out = np.empty(n)
+    th_out = _buffers.empty((n, dof))
+    pts_out = _buffers.empty((n, linkage.n_points, dim))
+    it_out = _buffers.empty((n,), np.int64)
+    res_out = _buffers.empty((n,))
+    dist_out = _buffers.empty((n,))
     state = np.empty(n, dtype=np.int8)
     outs = (th_out, pts_out, it_out, res_out, dist_out, state)
     if n < SERIAL_BELOW:  # small batches take a generated kernel only if it is loaded already
