@@ -6,6 +6,8 @@ postures whose hand positions are the targets. Measured, with the public API
 only (warm-up first, several repeats, medians):
 
 - ``rectify`` paper and exact, batched (1,000,000 postures) and one posture per call;
+- the same batches with fresh result memory every time (``rectipose.release_memory()``
+  first: the memory of the previous batch's results is not reused);
 - the same batches on the generic kernel (``RECTIPOSE_SPECIALISE=0``: no kernel generated
   for the linkage);
 - the NumPy reference path of ``rectify`` (``backend="numpy"``);
@@ -182,6 +184,7 @@ def single_median(name: str, call, pred: np.ndarray, target: np.ndarray) -> dict
 def peak_memory(method: str, n: int) -> dict:
     """Peak traced allocation of one batched call relative to its input and output arrays."""
     pred, target = problem(n, seed=3)
+    rectipose.release_memory()  # memory kept from earlier batches would not be traced
     tracemalloc.start()
     tracemalloc.reset_peak()
     base = tracemalloc.get_traced_memory()[0]
@@ -312,6 +315,13 @@ def main(argv: list[str] | None = None) -> int:
                 repeats,
             )
         )
+    for method in ("paper", "exact"):
+
+        def fresh(m=method):
+            rectipose.release_memory()  # as if each batch were the process's first of its size
+            return rectipose.rectify(REACH, pred, target, COV, method=m)
+
+        rows.append(batched(f"rectify {method}, batched, fresh result memory", fresh, n_batch, repeats))
     os.environ["RECTIPOSE_SPECIALISE"] = "0"
     for method in ("paper", "exact"):
         rows.append(
