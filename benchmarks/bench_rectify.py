@@ -123,9 +123,10 @@ def timed(fn, repeats: int) -> list[float]:
     return out
 
 
-def batched(name: str, fn, n: int, repeats: int) -> dict:
-    fn()  # warm-up (compilation or cache load happens here, not in the timings)
-    times = timed(fn, repeats)
+def batched(name: str, fn, n: int, repeats: int, times: list[float] | None = None) -> dict:
+    if times is None:
+        fn()  # warm-up (compilation or cache load happens here, not in the timings)
+        times = timed(fn, repeats)
     med = statistics.median(times)
     return {
         "name": name,
@@ -137,6 +138,17 @@ def batched(name: str, fn, n: int, repeats: int) -> dict:
         "us_per_posture": 1e6 * med / n,
         "times_s": times,
     }
+
+
+def paired(names: tuple[str, str], fns: tuple, n: int, repeats: int) -> list[dict]:
+    """Two batched measurements taken in turns (a slow phase of the machine hits both alike)."""
+    for fn in fns:
+        fn()
+    times: tuple[list[float], list[float]] = ([], [])
+    for _ in range(repeats):
+        for fn, out in zip(fns, times):
+            out += timed(fn, 1)
+    return [batched(name, fn, n, repeats, t) for name, fn, t in zip(names, fns, times)]
 
 
 def single(name: str, call, pred: np.ndarray, target: np.ndarray, repeats: int) -> dict:
@@ -304,24 +316,24 @@ def main(argv: list[str] | None = None) -> int:
         max(2, repeats // 2),
     )
     rows.append(base)
+    later = []
     for method in ("paper", "exact"):
         # the kernels generated for the seated reach: compiled once per machine, loaded here
         rectipose.precompile(REACH, target, COV, method=method)
-        rows.append(
-            batched(
-                f"rectify {method}, batched",
-                lambda m=method: rectipose.rectify(REACH, pred, target, COV, method=m),
-                n_batch,
-                repeats,
-            )
-        )
-    for method in ("paper", "exact"):
 
         def fresh(m=method):
             rectipose.release_memory()  # as if each batch were the process's first of its size
             return rectipose.rectify(REACH, pred, target, COV, method=m)
 
-        rows.append(batched(f"rectify {method}, batched, fresh result memory", fresh, n_batch, repeats))
+        reused, first = paired(
+            (f"rectify {method}, batched", f"rectify {method}, batched, fresh result memory"),
+            (lambda m=method: rectipose.rectify(REACH, pred, target, COV, method=m), fresh),
+            n_batch,
+            repeats,
+        )
+        rows.append(reused)
+        later.append(first)
+    rows += later
     os.environ["RECTIPOSE_SPECIALISE"] = "0"
     for method in ("paper", "exact"):
         rows.append(
