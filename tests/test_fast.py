@@ -294,3 +294,28 @@ def test_public_package_still_imports_without_compiling():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
     assert rectipose.rectify is rectify
+
+
+@pytest.mark.parametrize("shape", [(), (50,)])
+def test_fast_results_are_complete_frozen_rectifications(shape):
+    """The fast path builds results without the dataclass's __init__: every field set, still frozen."""
+    import dataclasses
+
+    pred, target = reach_problem(np.random.default_rng(3), 50)
+    if shape == ():
+        pred, target = pred[0], target[0]
+    res = rectify(REACH, pred, target, COV)
+    assert res._extra["backend"] == "numba"
+    values = {f.name: getattr(res, f.name) for f in dataclasses.fields(res)}
+    assert set(values) == set(vars(res))
+    again = type(res)(**values)  # the same result through __init__
+    for name, value in values.items():
+        if isinstance(value, np.ndarray):
+            np.testing.assert_array_equal(getattr(again, name), value, err_msg=name)
+        else:
+            assert getattr(again, name) is value, name
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        res.theta = None
+    assert res.at_limit is None and res.outside_limits is None
+    assert res.theta.shape == shape + (7,) and res.status.shape == shape
+    assert np.all(np.isfinite(res.angle_cov))  # cached properties work on it

@@ -737,11 +737,12 @@ def _flagged(state: np.ndarray) -> np.ndarray:
 def _solve(kernels, linkage, prep, theta, target, cov, point, lengths, method, max_iter, tol, strict):
     n = prep.theta0.shape[0]
     dof, dim = linkage.dof, linkage.dim
-    th_out = _buffers.empty((n, dof))
-    pts_out = _buffers.empty((n, linkage.n_points, dim))
-    it_out = _buffers.empty((n,), np.int64)
-    res_out = _buffers.empty((n,))
-    dist_out = _buffers.empty((n,))
+    empty = _buffers.empty if n >= SERIAL_BELOW else np.empty  # (small arrays are never pooled)
+    th_out = empty((n, dof))
+    pts_out = empty((n, linkage.n_points, dim))
+    it_out = empty((n,), np.int64)
+    res_out = empty((n,))
+    dist_out = empty((n,))
     state = np.empty(n, dtype=np.int8)
     outs = (th_out, pts_out, it_out, res_out, dist_out, state)
     if n < SERIAL_BELOW:  # small batches take a generated kernel only if it is loaded already
@@ -795,7 +796,7 @@ def _solve(kernels, linkage, prep, theta, target, cov, point, lengths, method, m
         problem, _, lens = linkage_problem(linkage, theta, target, cov, point=point, lengths=lengths, tol=tol)
         return {"problem": problem, "point_jacobians": point_jacobians_of(linkage, lens)}
 
-    res = Rectification(
+    res = Rectification._of(
         theta=th_out.reshape(batch + (dof,)),
         points=pts_out.reshape(batch + (linkage.n_points, dim)),
         converged=converged.reshape(batch),
@@ -805,6 +806,8 @@ def _solve(kernels, linkage, prep, theta, target, cov, point, lengths, method, m
         status=status.reshape(batch),
         method=method,
         prediction=prep.theta0.reshape(batch + (dof,)),
+        at_limit=None,
+        outside_limits=None,
         _extra=_LazyExtra(
             build,
             backend="numba",

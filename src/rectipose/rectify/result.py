@@ -79,6 +79,18 @@ class Rectification:
     outside_limits: np.ndarray | None = None
     _extra: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
+    @classmethod
+    def _of(cls, **fields: Any) -> Rectification:
+        """The result with these fields, without the dataclass's ``__init__``.
+
+        A frozen dataclass sets each field through ``object.__setattr__``,
+        a few microseconds per result: most of the cost of a single-posture
+        call. Every field must be given (the fast path's results).
+        """
+        res = object.__new__(cls)
+        res.__dict__.update(fields)
+        return res
+
     @property
     def _batch(self) -> tuple[int, ...]:
         return self.converged.shape
