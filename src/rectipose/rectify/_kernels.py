@@ -502,6 +502,58 @@ def _chol_solve(n, m, L, Y, ACC):
 # ---------------------------------------------------------------------------- block bookkeeping
 
 
+@njit(inline="always", cache=_CACHE, fastmath=_FM)
+def _carve(ws, o, size, k):
+    """The workspace's array ``k`` (``ws[o : o + size]``) and where array ``k + 1`` starts.
+
+    Each array starts on a 4 KiB boundary (512 doubles) plus ``56 k`` doubles
+    modulo 512: a cache-line offset of its own, so no two arrays alias in the
+    low 12 bits of their addresses (see the module docstring).
+    """
+    return ws[o : o + size], ((o + size + 511) // 512) * 512 + (56 * k) % 512
+
+
+@njit(inline="always", cache=_CACHE, fastmath=_FM)
+def _chain_workspace(ws, dof, npts, nq, m, nseg):
+    """The arrays both kernels carve first from ``ws`` (angles, sines, chain, targets, states).
+
+    Returns them and where the kernel's next array (its 15th) starts;
+    :func:`_chain_workspace_size` is what they take.
+    """
+    B = BLOCK
+    o = 0
+    TH, o = _carve(ws, o, dof * B, 1)
+    TH[:] = 0.0
+    TH0, o = _carve(ws, o, dof * B, 2)
+    TH0[:] = 0.0
+    S, o = _carve(ws, o, dof * B, 3)
+    C, o = _carve(ws, o, dof * B, 4)
+    R, o = _carve(ws, o, 9 * B, 5)
+    P, o = _carve(ws, o, 3 * npts * B, 6)
+    P[:] = 0.0
+    W, o = _carve(ws, o, 3 * dof * B, 7)
+    J3, o = _carve(ws, o, 3 * nq * dof * B, 8)
+    TG, o = _carve(ws, o, m * B, 9)
+    TG[:] = 0.0
+    LN, o = _carve(ws, o, nseg * B, 10)
+    LN[:] = 0.0
+    SC, o = _carve(ws, o, B, 11)
+    SC[:] = 1.0
+    TOL, o = _carve(ws, o, B, 12)
+    TOL[:] = 1.0
+    ST, o = _carve(ws, o, B, 13)
+    ST[:] = EMPTY
+    IT, o = _carve(ws, o, B, 14)
+    IT[:] = 0.0
+    return TH, TH0, S, C, R, P, W, J3, TG, LN, SC, TOL, ST, IT, o
+
+
+@njit(inline="always", cache=_CACHE, fastmath=_FM)
+def _chain_workspace_size(dof, npts, nq, m, nseg):
+    """Doubles taken by :func:`_chain_workspace`'s arrays (their 4 KiB padding not included)."""
+    return (4 * dof + 9 + 3 * npts + 3 * dof + 3 * nq * dof + m + nseg + 4) * BLOCK
+
+
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
 def _load_block(start, n, theta0, targets, lens, tol_user, rel_tol, TH, TH0, TG, LN, SC, TOL, ST, IT, ROW):
     """Copy rows ``start .. start + n`` into the block; rows with missing values become ``HARD``."""
@@ -958,20 +1010,7 @@ def paper_rows(
     # one workspace allocation, carved into the block's arrays: each starts on a 4 KiB boundary
     # plus a distinct cache-line offset (no 4K aliasing between arrays, see the module docstring)
     total = (
-        (dof * B)
-        + (dof * B)
-        + (dof * B)
-        + (dof * B)
-        + (9 * B)
-        + (3 * npts * B)
-        + (3 * dof * B)
-        + (3 * nq * dof * B)
-        + (m * B)
-        + (nseg * B)
-        + (B)
-        + (B)
-        + (B)
-        + (B)
+        _chain_workspace_size(dof, npts, nq, m, nseg)
         + (m * B)
         + (B)
         + (B)
@@ -984,66 +1023,19 @@ def paper_rows(
         + (3 * B)
     )
     ws = np.empty(total + 1024 * 24)
-    o = 0
-    TH = ws[o : o + dof * B]
-    o = (((o + dof * B) + 511) // 512) * 512 + 56
-    TH[:] = 0.0
-    TH0 = ws[o : o + dof * B]
-    o = (((o + dof * B) + 511) // 512) * 512 + 112
-    TH0[:] = 0.0
-    S = ws[o : o + dof * B]
-    o = (((o + dof * B) + 511) // 512) * 512 + 168
-    C = ws[o : o + dof * B]
-    o = (((o + dof * B) + 511) // 512) * 512 + 224
-    R = ws[o : o + 9 * B]
-    o = (((o + 9 * B) + 511) // 512) * 512 + 280
-    P = ws[o : o + 3 * npts * B]
-    o = (((o + 3 * npts * B) + 511) // 512) * 512 + 336
-    P[:] = 0.0
-    W = ws[o : o + 3 * dof * B]
-    o = (((o + 3 * dof * B) + 511) // 512) * 512 + 392
-    J3 = ws[o : o + 3 * nq * dof * B]
-    o = (((o + 3 * nq * dof * B) + 511) // 512) * 512 + 448
-    TG = ws[o : o + m * B]
-    o = (((o + m * B) + 511) // 512) * 512 + 504
-    TG[:] = 0.0
-    LN = ws[o : o + nseg * B]
-    o = (((o + nseg * B) + 511) // 512) * 512 + 48
-    LN[:] = 0.0
-    SC = ws[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 104
-    SC[:] = 1.0
-    TOL = ws[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 160
-    TOL[:] = 1.0
-    ST = ws[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 216
-    ST[:] = EMPTY
-    IT = ws[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 272
-    IT[:] = 0.0
-    CC = ws[o : o + m * B]
-    o = (((o + m * B) + 511) // 512) * 512 + 328
-    MISS = ws[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 384
+    TH, TH0, S, C, R, P, W, J3, TG, LN, SC, TOL, ST, IT, o = _chain_workspace(ws, dof, npts, nq, m, nseg)
+    CC, o = _carve(ws, o, m * B, 15)
+    MISS, o = _carve(ws, o, B, 16)
     MISS[:] = 0.0
-    MPREV = ws[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 440
+    MPREV, o = _carve(ws, o, B, 17)
     MPREV[:] = 0.0
-    JS = ws[o : o + m * dof * B]
-    o = (((o + m * dof * B) + 511) // 512) * 512 + 496
-    GR = ws[o : o + m * m * B]
-    o = (((o + m * m * B) + 511) // 512) * 512 + 40
-    GL = ws[o : o + m * m * B]
-    o = (((o + m * m * B) + 511) // 512) * 512 + 96
-    OK = ws[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 152
-    RB = ws[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 208
-    Y = ws[o : o + m * B]
-    o = (((o + m * B) + 511) // 512) * 512 + 264
-    D = ws[o : o + 3 * B]
-    o = (((o + 3 * B) + 511) // 512) * 512 + 320
+    JS, o = _carve(ws, o, m * dof * B, 18)
+    GR, o = _carve(ws, o, m * m * B, 19)
+    GL, o = _carve(ws, o, m * m * B, 20)
+    OK, o = _carve(ws, o, B, 21)
+    RB, o = _carve(ws, o, B, 22)
+    Y, o = _carve(ws, o, m * B, 23)
+    D, o = _carve(ws, o, 3 * B, 24)
     assert o <= ws.shape[0]
     ROW = np.zeros(B, dtype=np.int64)
     ACC = np.empty(B)
@@ -2061,20 +2053,7 @@ def exact_rows(
     # one workspace allocation, carved into the block's arrays: each starts on a 4 KiB boundary
     # plus a distinct cache-line offset (no 4K aliasing between arrays, see the module docstring)
     total = (
-        (dof * B)
-        + (dof * B)
-        + (dof * B)
-        + (dof * B)
-        + (9 * B)
-        + (3 * npts * B)
-        + (3 * dof * B)
-        + (3 * nq * dof * B)
-        + (m * B)
-        + (nseg * B)
-        + (B)
-        + (B)
-        + (B)
-        + (B)
+        _chain_workspace_size(dof, npts, nq, m, nseg)
         + (rank * B)
         + (B)
         + (m * B)
@@ -2124,165 +2103,73 @@ def exact_rows(
         + (3 * B)
     )
     ws = np.empty(total + 1024 * 61)
-    o = 0
-    TH = ws[o : o + dof * B]
-    o = (((o + dof * B) + 511) // 512) * 512 + 376
-    TH[:] = 0.0
-    TH0 = ws[o : o + dof * B]
-    o = (((o + dof * B) + 511) // 512) * 512 + 432
-    TH0[:] = 0.0
-    S = ws[o : o + dof * B]
-    o = (((o + dof * B) + 511) // 512) * 512 + 488
-    C = ws[o : o + dof * B]
-    o = (((o + dof * B) + 511) // 512) * 512 + 32
-    R = ws[o : o + 9 * B]
-    o = (((o + 9 * B) + 511) // 512) * 512 + 88
-    P = ws[o : o + 3 * npts * B]
-    o = (((o + 3 * npts * B) + 511) // 512) * 512 + 144
-    P[:] = 0.0
-    W = ws[o : o + 3 * dof * B]
-    o = (((o + 3 * dof * B) + 511) // 512) * 512 + 200
-    J3 = ws[o : o + 3 * nq * dof * B]
-    o = (((o + 3 * nq * dof * B) + 511) // 512) * 512 + 256
-    TG = ws[o : o + m * B]
-    o = (((o + m * B) + 511) // 512) * 512 + 312
-    TG[:] = 0.0
-    LN = ws[o : o + nseg * B]
-    o = (((o + nseg * B) + 511) // 512) * 512 + 368
-    LN[:] = 0.0
-    SC = ws[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 424
-    SC[:] = 1.0
-    TOL = ws[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 480
-    TOL[:] = 1.0
-    ST = ws[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 24
-    ST[:] = EMPTY
-    IT = ws[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 80
-    IT[:] = 0.0
-    Z = ws[o : o + rank * B]
-    o = (((o + rank * B) + 511) // 512) * 512 + 136
+    TH, TH0, S, C, R, P, W, J3, TG, LN, SC, TOL, ST, IT, o = _chain_workspace(ws, dof, npts, nq, m, nseg)
+    Z, o = _carve(ws, o, rank * B, 15)
     Z[:] = 0.0
-    MU = ws[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 192
+    MU, o = _carve(ws, o, B, 16)
     MU[:] = 0.0
-    CC = ws[o : o + m * B]
-    o = (((o + m * B) + 511) // 512) * 512 + 248
-    CT = ws[o : o + m * B]
-    o = (((o + m * B) + 511) // 512) * 512 + 304
-    MISS = ws[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 360
+    CC, o = _carve(ws, o, m * B, 17)
+    CT, o = _carve(ws, o, m * B, 18)
+    MISS, o = _carve(ws, o, B, 19)
     MISS[:] = 0.0
-    MT = ws[o : o + 2 * B]
-    o = (((o + 2 * B) + 511) // 512) * 512 + 416
+    MT, o = _carve(ws, o, 2 * B, 20)
     MT[:] = 0.0
-    G = ws[o : o + m * rank * B]
-    o = (((o + m * rank * B) + 511) // 512) * 512 + 472
-    GR = ws[o : o + m * m * B]
-    o = (((o + m * m * B) + 511) // 512) * 512 + 16
-    GL = ws[o : o + m * m * B]
-    o = (((o + m * m * B) + 511) // 512) * 512 + 72
-    OK = ws[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 128
-    RB = ws[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 184
-    ZERO = ws[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 240
+    G, o = _carve(ws, o, m * rank * B, 21)
+    GR, o = _carve(ws, o, m * m * B, 22)
+    GL, o = _carve(ws, o, m * m * B, 23)
+    OK, o = _carve(ws, o, B, 24)
+    RB, o = _carve(ws, o, B, 25)
+    ZERO, o = _carve(ws, o, B, 26)
     ZERO[:] = 0.0
-    LAM = ws[o : o + m * B]
-    o = (((o + m * B) + 511) // 512) * 512 + 296
-    LAMN = ws[o : o + m * B]
-    o = (((o + m * B) + 511) // 512) * 512 + 352
-    U = ws[o : o + m * B]
-    o = (((o + m * B) + 511) // 512) * 512 + 408
-    V = ws[o : o + rank * B]
-    o = (((o + rank * B) + 511) // 512) * 512 + 464
-    V2 = ws[o : o + rank * B]
-    o = (((o + rank * B) + 511) // 512) * 512 + 8
-    STAT = ws[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 64
-    ZN = ws[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 120
-    H = ws[o : o + dof * dof * B]
-    o = (((o + dof * dof * B) + 511) // 512) * 512 + 176
-    T = ws[o : o + dof * rank * B]
-    o = (((o + dof * rank * B) + 511) // 512) * 512 + 232
-    HZ = ws[o : o + rank * rank * B]
-    o = (((o + rank * rank * B) + 511) // 512) * 512 + 288
-    A = ws[o : o + max(rank * m, 1) * B]
-    o = (((o + max(rank * m, 1) * B) + 511) // 512) * 512 + 344
-    HV = ws[o : o + m * rank * B]
-    o = (((o + m * rank * B) + 511) // 512) * 512 + 400
-    HB = ws[o : o + m * B]
-    o = (((o + m * B) + 511) // 512) * 512 + 456
-    Q2 = ws[o : o + rank * nr * B]
-    o = (((o + rank * nr * B) + 511) // 512) * 512 + 0
-    T2 = ws[o : o + rank * nr * B]
-    o = (((o + rank * nr * B) + 511) // 512) * 512 + 56
-    RR = ws[o : o + nr * nr * B]
-    o = (((o + nr * nr * B) + 511) // 512) * 512 + 112
-    RL = ws[o : o + nr * nr * B]
-    o = (((o + nr * nr * B) + 511) // 512) * 512 + 168
-    YR = ws[o : o + nr * B]
-    o = (((o + nr * B) + 511) // 512) * 512 + 224
-    OKH = ws[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 280
-    OKL = ws[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 336
-    SH = ws[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 392
-    SL = ws[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 448
-    DZ = ws[o : o + rank * B]
-    o = (((o + rank * B) + 511) // 512) * 512 + 504
-    DZG = ws[o : o + rank * B]
-    o = (((o + rank * B) + 511) // 512) * 512 + 48
-    ZT = ws[o : o + rank * B]
-    o = (((o + rank * B) + 511) // 512) * 512 + 104
-    ZNEW = ws[o : o + rank * B]
-    o = (((o + rank * B) + 511) // 512) * 512 + 160
-    MUR = ws[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 216
-    SLOPE = ws[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 272
-    PHI0 = ws[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 328
-    SLACK = ws[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 384
-    ALPHA = ws[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 440
-    PEND = ws[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 496
-    OKT = ws[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 40
-    GN = ws[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 96
-    D = ws[o : o + 3 * B]
-    o = (((o + 3 * B) + 511) // 512) * 512 + 152
+    LAM, o = _carve(ws, o, m * B, 27)
+    LAMN, o = _carve(ws, o, m * B, 28)
+    U, o = _carve(ws, o, m * B, 29)
+    V, o = _carve(ws, o, rank * B, 30)
+    V2, o = _carve(ws, o, rank * B, 31)
+    STAT, o = _carve(ws, o, B, 32)
+    ZN, o = _carve(ws, o, B, 33)
+    H, o = _carve(ws, o, dof * dof * B, 34)
+    T, o = _carve(ws, o, dof * rank * B, 35)
+    HZ, o = _carve(ws, o, rank * rank * B, 36)
+    A, o = _carve(ws, o, max(rank * m, 1) * B, 37)
+    HV, o = _carve(ws, o, m * rank * B, 38)
+    HB, o = _carve(ws, o, m * B, 39)
+    Q2, o = _carve(ws, o, rank * nr * B, 40)
+    T2, o = _carve(ws, o, rank * nr * B, 41)
+    RR, o = _carve(ws, o, nr * nr * B, 42)
+    RL, o = _carve(ws, o, nr * nr * B, 43)
+    YR, o = _carve(ws, o, nr * B, 44)
+    OKH, o = _carve(ws, o, B, 45)
+    OKL, o = _carve(ws, o, B, 46)
+    SH, o = _carve(ws, o, B, 47)
+    SL, o = _carve(ws, o, B, 48)
+    DZ, o = _carve(ws, o, rank * B, 49)
+    DZG, o = _carve(ws, o, rank * B, 50)
+    ZT, o = _carve(ws, o, rank * B, 51)
+    ZNEW, o = _carve(ws, o, rank * B, 52)
+    MUR, o = _carve(ws, o, B, 53)
+    SLOPE, o = _carve(ws, o, B, 54)
+    PHI0, o = _carve(ws, o, B, 55)
+    SLACK, o = _carve(ws, o, B, 56)
+    ALPHA, o = _carve(ws, o, B, 57)
+    PEND, o = _carve(ws, o, B, 58)
+    OKT, o = _carve(ws, o, B, 59)
+    GN, o = _carve(ws, o, B, 60)
+    D, o = _carve(ws, o, 3 * B, 61)
     assert o <= ws.shape[0]
     # the range-space Newton step's arrays
     ws2 = np.empty(
         3 * dof * B + rank * rank * B + m * rank * B + 2 * m * m * B + 2 * rank * B + m * B + B + 1024 * 9
     )
     o = 0
-    AX = ws2[o : o + 3 * dof * B]
-    o = (((o + 3 * dof * B) + 511) // 512) * 512 + 208
-    HL = ws2[o : o + rank * rank * B]
-    o = (((o + rank * rank * B) + 511) // 512) * 512 + 264
-    XG = ws2[o : o + m * rank * B]
-    o = (((o + m * rank * B) + 511) // 512) * 512 + 320
-    SG = ws2[o : o + m * m * B]
-    o = (((o + m * m * B) + 511) // 512) * 512 + 376
-    SGL = ws2[o : o + m * m * B]
-    o = (((o + m * m * B) + 511) // 512) * 512 + 432
-    YV = ws2[o : o + rank * B]
-    o = (((o + rank * B) + 511) // 512) * 512 + 488
-    GC = ws2[o : o + B]
-    o = (((o + B) + 511) // 512) * 512 + 88
-    DZR = ws2[o : o + rank * B]
-    o = (((o + rank * B) + 511) // 512) * 512 + 144
+    AX, o = _carve(ws2, o, 3 * dof * B, 1)
+    HL, o = _carve(ws2, o, rank * rank * B, 2)
+    XG, o = _carve(ws2, o, m * rank * B, 3)
+    SG, o = _carve(ws2, o, m * m * B, 4)
+    SGL, o = _carve(ws2, o, m * m * B, 5)
+    YV, o = _carve(ws2, o, rank * B, 6)
+    GC, o = _carve(ws2, o, B, 7)
+    DZR, o = _carve(ws2, o, rank * B, 8)
     LAMR = ws2[o : o + m * B]
     assert o + m * B <= ws2.shape[0]
     ROW = np.zeros(B, dtype=np.int64)
