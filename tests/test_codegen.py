@@ -246,20 +246,33 @@ def test_generated_source_names_the_kernels_it_imports_and_its_lane_width(monkey
 
 
 @pytest.mark.parametrize("method", ["paper", "exact"])
-def test_narrow_lanes_give_the_same_bits(monkeypatch, method):
-    """Four lanes (CPUs without AVX-512) compute what eight do, bit for bit, bad rows included."""
-    monkeypatch.setattr(_codegen, "lanes", lambda: _codegen.NARROW_LANES)
+@pytest.mark.parametrize("width", ["narrow", "wide"])
+def test_either_lane_width_gives_the_generic_kernels_bits_wherever_a_posture_sits(monkeypatch, width, method):
+    """Four lanes (CPUs without AVX-512) and eight: the generic kernel's bits, bad rows included.
+
+    The batch is no whole number of blocks, with bad rows in its last block
+    (whose unused lanes compute on the previous block's inputs), and the same
+    postures shifted by one row give the same bits.
+    """
+    lanes = _codegen.NARROW_LANES if width == "narrow" else _codegen.WIDE_LANES
+    monkeypatch.setattr(_codegen, "lanes", lambda: lanes)
     rng = np.random.default_rng(12)
-    _, pred, target, cov = planar(rng, N)
+    n = N + 3
+    _, pred, target, cov = planar(rng, n)
     linkage = models.planar_arm([300.0, 250.0, 180.0])  # a fresh object: its kernels are generated anew
     pred, target = with_bad_rows(linkage, pred, target, rng)
-    narrow = solve(monkeypatch, "1", linkage, pred, target, cov, method=method)
+    pred[n - 2, 1] = np.nan
+    target[n - 1] = 10.0 * linkage.scale
+    gen = solve(monkeypatch, "1", linkage, pred, target, cov, method=method)
+    shifted = solve(monkeypatch, "1", linkage, pred[1:], target[1:], cov, method=method)
     generic = solve(monkeypatch, "0", linkage, pred, target, cov, method=method)
-    assert narrow._extra["kernel"] == "generated"
-    source = next(iter(fast._descriptions[linkage].generated.values())).__module__
-    assert f"\nL = {_codegen.NARROW_LANES}\n" in Path(sys.modules[source].__file__).read_text()
+    assert gen._extra["kernel"] == shifted._extra["kernel"] == "generated"
+    module = next(iter(fast._descriptions[linkage].generated.values())).__module__
+    assert f"\nL = {lanes}\n" in Path(sys.modules[module].__file__).read_text()
+    assert not gen.converged[[n - 2, n - 1]].any()
     for name in FIELDS:
-        np.testing.assert_array_equal(getattr(narrow, name), getattr(generic, name), err_msg=name)
+        np.testing.assert_array_equal(getattr(gen, name), getattr(generic, name), err_msg=name)
+        np.testing.assert_array_equal(getattr(shifted, name), getattr(gen, name)[1:], err_msg=name)
 
 
 @pytest.mark.parametrize("method", ["paper", "exact"])

@@ -1,5 +1,7 @@
 """The compiled fast path gives the NumPy reference's answers (to 1e-10), flags included."""
 
+import os
+
 import numpy as np
 import pytest
 from _linkages import random_cov, random_linkage
@@ -283,6 +285,27 @@ def test_polynomial_sine_and_cosine_match_numpy():
     ss, cc = np.empty_like(th), np.empty_like(th)
     _kernels._sincos_block(3, 1, th, ss, cc)
     assert np.all(np.isnan(ss[:3])) and np.all(np.isnan(cc[:3]))
+
+
+def test_sine_and_cosine_have_the_same_bits_on_a_cpu_without_fma(tmp_path):
+    """``NUMBA_CPU_NAME=generic`` (no FMA instruction): LLVM calls the C library's fma, same bits."""
+    import subprocess
+    import sys
+
+    from rectipose.rectify import _kernels
+
+    x = np.linspace(-50.0, 50.0, _kernels.BLOCK)
+    code = (
+        "import sys, numpy as np; from rectipose.rectify import _kernels as k; "
+        "x = np.linspace(-50.0, 50.0, k.BLOCK); s, c = np.empty_like(x), np.empty_like(x); "
+        "k._sincos_block(x.size, 1, x, s, c); sys.stdout.write(np.concatenate([s, c]).tobytes().hex())"
+    )
+    env = dict(os.environ, NUMBA_CPU_NAME="generic", NUMBA_CACHE_DIR=str(tmp_path))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
+    generic = np.frombuffer(bytes.fromhex(out.stdout), dtype=np.float64)
+    s, c = np.empty_like(x), np.empty_like(x)
+    _kernels._sincos_block(x.size, 1, x, s, c)
+    np.testing.assert_array_equal(generic, np.concatenate([s, c]))
 
 
 def test_public_package_still_imports_without_compiling():

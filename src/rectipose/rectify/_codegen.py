@@ -41,7 +41,8 @@ from typing import Any
 import numpy as np
 
 #: Postures per block of a generated kernel, by the widest vectors of the CPU Numba compiles
-#: for: one vector of doubles. With 512-bit vectors (AVX-512) LLVM is told to use them in the
+#: for: one vector of doubles with AVX-512 or AVX2 (elsewhere 4, two or more vectors). With
+#: 512-bit vectors LLVM is told to use them in the
 #: kernel (its X86 tuning prefers 256 bits otherwise), which took 14-15% off both kernels on
 #: the machine of the README. On AVX2, eight lanes (two vectors) were 5-10% slower than four:
 #: more intermediates than registers, and more lanes idle while the slowest posture of the
@@ -505,18 +506,15 @@ class _Spill:
 def lanes() -> int:
     """Postures per block: ``WIDE_LANES`` where Numba compiles for AVX-512, else ``NARROW_LANES``.
 
-    Numba compiles for the host CPU unless ``NUMBA_CPU_NAME`` names another;
-    then only ``NUMBA_CPU_FEATURES`` listing ``+avx512f`` counts.
+    Read from the CPU features Numba compiles for: ``NUMBA_CPU_FEATURES``
+    where set (``NUMBA_CPU_NAME=generic`` sets none), else the host's as
+    Numba sees them (``NUMBA_ENABLE_AVX=0`` removes AVX-512 too).
     """
     from numba.core import config
+    from numba.core.codegen import get_host_cpu_features
 
-    if config.CPU_NAME and config.CPU_NAME != "host":
-        wide = "+avx512f" in (config.CPU_FEATURES or "").split(",")
-    else:
-        import llvmlite.binding as llvm
-
-        wide = bool(llvm.get_host_cpu_features().get("avx512f", False))
-    return WIDE_LANES if wide else NARROW_LANES
+    features = config.CPU_FEATURES if config.CPU_FEATURES is not None else get_host_cpu_features()
+    return WIDE_LANES if "+avx512f" in features.split(",") else NARROW_LANES
 
 
 @functools.lru_cache(maxsize=1)

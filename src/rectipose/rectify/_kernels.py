@@ -126,7 +126,10 @@ def _wide_vectors(typingctx):
     """
 
     def codegen(context, builder, signature, args):
-        set.add(builder.function.attributes, '"prefer-vector-width"="512"')
+        try:
+            set.add(builder.function.attributes, '"prefer-vector-width"="512"')
+        except Exception:  # pragma: no cover - llvmlite's attribute set changed: LLVM's default width
+            pass
         return context.get_dummy_value()
 
     return types.none(), codegen
@@ -136,9 +139,10 @@ def _wide_vectors(typingctx):
 def _sincos(x):
     """``sin(x), cos(x)``: a Cody-Waite reduction by pi/2, fdlibm's polynomials by Horner's rule.
 
-    Every step of the reduction and of the polynomials is a fused
-    multiply-add (the first is exact either way: ``k`` times the first
-    constant is exact).
+    The three steps of the reduction and the Horner steps of the polynomials
+    are fused multiply-adds (the first reduction step is exact either way:
+    ``k`` times the first constant is exact); ``r * r``, ``r * z`` and
+    ``z * z`` are plain products.
     """
     k = np.rint(x * 0.6366197723675814)
     r = _fma(-k, 1.5707963267341256, x)
@@ -506,9 +510,9 @@ def _chol_solve(n, m, L, Y, ACC):
 def _carve(ws, o, size, k):
     """The workspace's array ``k`` (``ws[o : o + size]``) and where array ``k + 1`` starts.
 
-    Each array starts on a 4 KiB boundary (512 doubles) plus ``56 k`` doubles
-    modulo 512: a cache-line offset of its own, so no two arrays alias in the
-    low 12 bits of their addresses (see the module docstring).
+    Array ``k + 1`` starts on the next 4 KiB boundary (512 doubles) plus
+    ``56 k`` doubles modulo 512: a cache-line offset of its own, so no two
+    arrays alias in the low 12 bits of their addresses (see the module docstring).
     """
     return ws[o : o + size], ((o + size + 511) // 512) * 512 + (56 * k) % 512
 

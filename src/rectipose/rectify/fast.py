@@ -34,7 +34,8 @@ them for any batch of ``SERIAL_BELOW`` postures or more.
 Batches are cut into chunks of ``CHUNK`` postures that run on a pool of
 threads (the kernels release the GIL); inside a chunk a kernel works through
 blocks of postures, so the memory beyond the inputs and outputs stays under
-a megabyte per thread.
+a megabyte per thread. The outputs of a large batch come from
+:mod:`._buffers`, which reuses the memory of results that are gone.
 """
 
 from __future__ import annotations
