@@ -9,8 +9,8 @@ views of buffers leased from this pool; when the last view of a buffer dies,
 its lease returns the buffer here, and the next batch of about the same size
 writes into memory that is already mapped.
 
-What the pool keeps is bounded: ``RECTIPOSE_KEEP_MIB`` mebibytes (default
-1024; 0 keeps nothing) in at most ``MAX_KEPT`` buffers, the oldest dropped
+What the pool keeps is bounded: ``RECTIPOSE_KEEP_MIB`` mebibytes (read at
+import; default 1024; 0 keeps nothing) in at most ``MAX_KEPT`` buffers, the oldest dropped
 first; :func:`release_memory` empties it. Each result array has a buffer of
 its own, so keeping one field of a result keeps only that field's memory. A
 buffer serves requests from 80 % of its size up. Arrays from the pool are
