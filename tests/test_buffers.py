@@ -116,3 +116,11 @@ def test_a_result_kept_in_part_keeps_only_that_part():
     for name, value in expected.items():
         np.testing.assert_array_equal(getattr(second, name), value[::-1], err_msg=name)
     np.testing.assert_array_equal(theta, expected["theta"])
+
+
+@pytest.mark.parametrize(
+    ("value", "limit"), [("0", 0), ("512", 512 * MIB), ("0.5", MIB // 2), ("many", 1 << 30)]
+)
+def test_the_limit_comes_from_the_environment(monkeypatch, value, limit):
+    monkeypatch.setenv("RECTIPOSE_KEEP_MIB", value)
+    assert _buffers._keep_limit() == limit
