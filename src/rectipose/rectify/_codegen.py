@@ -101,11 +101,18 @@ class _Emitter:
             return self.let(f"-{_lit(b)}")
         return self.let(f"{_lit(a)} - {_lit(b)}")
 
-    def dot(self, xs: list[Any], ys: list[Any]) -> Any:
-        """``sum x_i y_i`` left to right (zero terms dropped)."""
-        total: Any = 0.0
+    def dot(self, xs: list[Any], ys: list[Any], start: Any = 0.0) -> Any:
+        """``start + sum x_i y_i``, added left to right (zero terms dropped)."""
+        total = start
         for x, y in zip(xs, ys):
             total = self.add(total, self.mul(x, y))
+        return total
+
+    def minus_dot(self, start: Any, xs: list[Any], ys: list[Any]) -> Any:
+        """``start - sum x_i y_i``, each product subtracted in turn, left to right."""
+        total = start
+        for x, y in zip(xs, ys):
+            total = self.sub(total, self.mul(x, y))
         return total
 
 
@@ -231,10 +238,7 @@ def _jacobian(em: _Emitter, linkage: Any, P: list, W: list, points: tuple[int, .
 
 def _norm(em: _Emitter, xs: list) -> str:
     """``|x|``: the squares summed left to right, then the square root (``_kernels._norm``)."""
-    sq: Any = 0.0
-    for v in xs:
-        sq = em.add(sq, em.mul(v, v))
-    return em.let(f"math.sqrt({_lit(sq)})")
+    return em.let(f"math.sqrt({_lit(em.dot(xs, xs))})")
 
 
 def _cholesky(em: _Emitter, A: list, m: int) -> tuple[list, list, list]:
@@ -246,18 +250,13 @@ def _cholesky(em: _Emitter, A: list, m: int) -> tuple[list, list, list]:
     L: list[list[Any]] = [[0.0] * m for _ in range(m)]
     pivots, flags = [], []
     for j in range(m):
-        acc = A[j][j]
-        for k in range(j):
-            acc = em.sub(acc, em.mul(L[j][k], L[j][k]))
+        acc = em.minus_dot(A[j][j], L[j][:j], L[j][:j])
         piv = em.let(_lit(acc)) if isinstance(acc, float) else acc
         pivots.append(piv)
         flags.append(em.let(f"{piv} > 0.0"))
         L[j][j] = em.let(f"1.0 / math.sqrt({piv} if {piv} > 0.0 else 1.0)")
         for i in range(j + 1, m):
-            acc = A[i][j]
-            for k in range(j):
-                acc = em.sub(acc, em.mul(L[i][k], L[j][k]))
-            L[i][j] = em.mul(acc, L[j][j])
+            L[i][j] = em.mul(em.minus_dot(A[i][j], L[i][:j], L[j][:j]), L[j][j])
     return L, pivots, flags
 
 
@@ -322,20 +321,14 @@ def _small_solve(em: _Emitter, A: list, c: list, m: int) -> tuple[list, str]:
 def _forward_subst(em: _Emitter, L: list, rhs: list, m: int) -> list:
     u: list[Any] = []
     for i in range(m):
-        acc = rhs[i]
-        for k in range(i):
-            acc = em.sub(acc, em.mul(L[i][k], u[k]))
-        u.append(em.mul(acc, L[i][i]))
+        u.append(em.mul(em.minus_dot(rhs[i], L[i][:i], u), L[i][i]))
     return u
 
 
 def _back_subst(em: _Emitter, L: list, rhs: list, m: int) -> list:
     y: list[Any] = [0.0] * m
     for i in range(m - 1, -1, -1):
-        acc = rhs[i]
-        for k in range(i + 1, m):
-            acc = em.sub(acc, em.mul(L[k][i], y[k]))
-        y[i] = em.mul(acc, L[i][i])
+        y[i] = em.mul(em.minus_dot(rhs[i], [L[k][i] for k in range(i + 1, m)], y[i + 1 :]), L[i][i])
     return y
 
 
@@ -863,19 +856,8 @@ def exact_source(linkage: Any, points: tuple[int, ...], dim: int, diagonal: bool
     SG = [[em.dot(XG[r1], XG[r2]) if r2 <= r1 else 0.0 for r2 in range(m)] for r1 in range(m)]
     SGL, _, sflags = _cholesky(em, SG, m)
     YV = _forward_subst(em, HL, z, rank)
-    rhs = []
-    for r in range(m):
-        acc = c[r]
-        for i in range(rank):
-            acc = em.sub(acc, em.mul(XG[r][i], YV[i]))
-        rhs.append(acc)
-    lamr = _chol_solve(em, SGL, rhs, m)
-    V2 = []
-    for i in range(rank):
-        acc = YV[i]
-        for r in range(m):
-            acc = em.add(acc, em.mul(XG[r][i], lamr[r]))
-        V2.append(acc)
+    lamr = _chol_solve(em, SGL, [em.minus_dot(c[r], XG[r], YV) for r in range(m)], m)
+    V2 = [em.dot([XG[r][i] for r in range(m)], lamr, YV[i]) for i in range(rank)]
     dz = [em.sub(0.0, v) for v in _back_subst(em, HL, V2, rank)]
     em.lines += [
         "act = st == ACTIVE",
@@ -903,10 +885,7 @@ def exact_source(linkage: Any, points: tuple[int, ...], dim: int, diagonal: bool
     u = _chol_solve(em, GL, [em.sub(c[r], em.dot(G[r], z)) for r in range(m)], m)
     dzg = [em.sub(em.sub(0.0, z[t]), em.dot([G[r][t] for r in range(m)], u)) for t in range(rank)]
     mug = em.let(f"max(mu, 2.0 * {_norm(em, u)})")
-    slg: Any = 0.0
-    for r in range(rank):
-        slg = em.add(slg, em.mul(z[r], dzg[r]))
-    slg = em.sub(slg, em.mul(mug, miss))
+    slg = em.sub(em.dot(z, dzg), em.mul(mug, miss))
     em.lines += [
         f"mur = {mug} if gn else {mur}",
         f"slope = {_lit(slg)} if gn else slope",
@@ -915,16 +894,11 @@ def exact_source(linkage: Any, points: tuple[int, ...], dim: int, diagonal: bool
         "mu = mur if act else mu",
     ]
     step = [em.let(f"{_lit(dzg[r])} if gn else {_lit(dz[r])}") for r in range(rank)]
-    zz: Any = 0.0
-    for r in range(rank):
-        zz = em.add(zz, em.mul(z[r], z[r]))
-    em.lines += [f"phi0 = 0.5 * {_lit(zz)} + mur * {miss}", "slack = 1e-14 * (1.0 + abs(phi0))"]
+    em.lines += [f"phi0 = 0.5 * {_lit(em.dot(z, z))} + mur * {miss}", "slack = 1e-14 * (1.0 + abs(phi0))"]
     # the full step, tried first (``_kernels._merit_test``); its evaluation is the next iterate's
     zt = [em.add(z[r], em.mul(1.0, step[r])) for r in range(rank)]
     trial = _exact_values(em, linkage, zt, points, dim, diagonal)
-    zt2: Any = 0.0
-    for r in range(rank):
-        zt2 = em.add(zt2, em.mul(zt[r], zt[r]))
+    zt2 = em.dot(zt, zt)
     em.lines += [
         "armijo = _ARMIJO * 1.0 * slope",
         f"merit = 0.5 * {_lit(zt2)} + mu * {trial['miss']}",
