@@ -8,7 +8,7 @@ ratio 1:2:3 "for the angles associated with the sternum, shoulder and elbow"
 - Scheme B: high variance, no bias: SD 3, 6, 9 degrees.
 - Scheme C: low variance with bias: SD 1, 2, 3 degrees and bias +1, +2, +3
   degrees (every angle of a group gets its group's bias, in the model's sign
-  convention: see :mod:`rectipose.models.seated_reach`).
+  convention: see :ref:`the seated-reach model <seated-reach-model>`).
 
 Which angle belongs to which group is not published. Two readings are
 plausible (:data:`GROUPINGS`):

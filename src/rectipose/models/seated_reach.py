@@ -189,7 +189,8 @@ def seated_reach(lengths: Any = None) -> Linkage:
     Points ``asis`` (root), ``sternum``, ``shoulder``, ``elbow``, ``hand``;
     segments ``torso``, ``clavicle``, ``upper_arm``, ``forearm``; the seven
     angles in the paper's order. Axes, signs, lengths and limits are
-    documented in :mod:`rectipose.models.seated_reach`. Units: mm, radians.
+    documented in the module's docstring
+    (:ref:`the seated-reach model <seated-reach-model>`). Units: mm, radians.
 
     Parameters
     ----------

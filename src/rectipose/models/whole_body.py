@@ -26,7 +26,7 @@ Points
 Frame and zero posture
 ----------------------
 ISB global axes (Wu et al. 2002, 2005), as in
-:mod:`rectipose.models.seated_reach`: ``X`` anterior, ``Y`` superior, ``Z`` to
+:ref:`the seated-reach model <seated-reach-model>`: ``X`` anterior, ``Y`` superior, ``Z`` to
 the right. At zero coordinates the body stands upright in the anatomical
 position with the pelvis origin at the world origin: legs straight and
 vertical (hip centres ``0.0504 H`` either side of the pelvis origin), soles
@@ -127,7 +127,7 @@ as in ``seated_reach``. Each default length is a fixed fraction of ``H``, so
   to grip centre: half the hand length ``0.108 H``) ``0.054 H``, clavicle
   (IJ to GH) 188 mm at ``H`` (``188/1756 H``): Drillis & Contini (1966) via
   Winter (Fig. 4.1) and ANSUR II, exactly as derived in
-  :mod:`rectipose.models.seated_reach`.
+  :ref:`the seated-reach model <seated-reach-model>`.
 - Ankle height (ankle centre above the sole) ``0.039 H = 68.5 mm``: Winter
   (2009, Fig. 4.1, Drillis & Contini), as quoted by a source found with the
   search tool (not checked against the book). Then the hip-centre height is
@@ -330,7 +330,8 @@ def whole_body(stature: Any = None, lengths: Any = None, *, floating: bool = Tru
     """A whole-body kinematic tree with ISB-style axes (43 coordinates floating, 37 fixed).
 
     Points, axes, signs, default lengths and limits are documented in
-    :mod:`rectipose.models.whole_body`. Units: mm, radians.
+    the module's docstring
+    (:ref:`the whole-body model <whole-body-model>`). Units: mm, radians.
 
     Parameters
     ----------
