@@ -1,5 +1,6 @@
 """Model specifications: load_model("seated-reach" | "planar:..." | "PATH.toml" | Linkage)."""
 
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -73,12 +74,18 @@ def test_other_bad_inputs():
     assert "seated-reach" in BUILTIN
 
 
-def test_readme_model_file_example_loads(tmp_path):
-    """The TOML model shown in the README's tables section is a valid model file."""
-    readme = (EXAMPLE.parents[1] / "README.md").read_text()
-    section = readme[readme.index("## Tables and the command line") :]
-    start = section.index("```toml") + len("```toml")
-    block = section[start : section.index("```", start)]
+def test_documented_model_file_example_loads(tmp_path):
+    """The annotated TOML model of the format reference ("The keys at a glance") is a valid model file."""
+    page = (EXAMPLE.parents[1] / "docs" / "reference" / "model_format.rst").read_text()
+    lines = page[page.index("The keys at a glance") :].splitlines()
+    start = lines.index(".. code-block:: toml") + 1
+    body = []
+    for line in lines[start:]:
+        if line.strip() and not line.startswith(" "):
+            break
+        body.append(line)
+    block = textwrap.dedent("\n".join(body))
+    assert "[[segment]]" in block and "limits_deg" in block
     (tmp_path / "m.toml").write_text(block)
     arm = load_model(str(tmp_path / "m.toml"))
     assert arm.point_names == ("shoulder", "elbow") and arm.angle_names == ("shoulder_angle",)

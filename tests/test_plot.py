@@ -55,7 +55,8 @@ def _drawn(line):
 
 
 def test_documented_posture_then_cloud_share_one_frame():
-    """README: plot.posture(res, names=..., up="y") then plot.cloud(forward(samples), ax=ax).
+    """Ellipsoids in a figure (docs/howto/uncertainty.rst): plot.posture(res, names=..., up="y"),
+    then plot.cloud(forward(samples), ax=ax).
 
     The cloud must be drawn in the posture's frame (no up= repeated), with the same axis labels,
     and the limits must hold both: every sampled hand is on the target, so every cloud line ends

@@ -1,12 +1,13 @@
-"""Every code block of README.md runs: the Python blocks in order, the shell commands one by one.
+"""Every code block of README.md runs, and so do the shell and TOML blocks of the docs pages in :data:`PAGES`.
 
-Python blocks run in one namespace (later blocks use the names of earlier ones, as a reader would),
-in a temporary directory holding a copy of ``examples/``. Shell blocks run line by line (``\\``
-continuations joined, comments dropped) with ``bash`` in the same kind of directory, ``rectipose``
-being this interpreter's command line; a command may exit 0, or 1 when its summary says rows were
-flagged (the example table has deliberately bad rows), never 2 (usage error), and never print a
-traceback. ``toml`` blocks
-must load as models. The few lines that are not run are in :data:`SKIP`, each with its reason.
+README's Python blocks run in one namespace (later blocks use the names of earlier ones, as a
+reader would), in a temporary directory holding a copy of ``examples/`` (the docs pages' Python is
+``>>>`` doctests, run by tests/test_docs.py). Shell blocks (README's fenced ``bash`` blocks and the
+pages' ``.. code-block:: bash``) run line by line (``\\`` continuations joined, comments dropped)
+with ``bash`` in the same kind of directory, ``rectipose`` being this interpreter's command line; a
+command may exit 0, or 1 when its summary says rows were flagged (the example table has
+deliberately bad rows), never 2 (usage error), and never print a traceback. ``toml`` blocks must
+load as models. The few lines that are not run are in :data:`SKIP`, each with its reason.
 """
 
 import contextlib
@@ -19,6 +20,7 @@ import shutil
 import stat
 import subprocess
 import sys
+import textwrap
 import traceback
 from pathlib import Path
 
@@ -26,6 +28,19 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
+
+#: Docs pages whose shell and TOML blocks run as README's do (most of README's commands moved there).
+PAGES = [
+    ROOT / "docs" / page
+    for page in (
+        "tutorials/reproduce.rst",
+        "tutorials/tables.rst",
+        "howto/covariance.rst",
+        "howto/study.rst",
+        "howto/trees.rst",
+        "reference/model_format.rst",
+    )
+]
 
 #: Shell lines not run, by a substring of the line, with the reason.
 SKIP = {
@@ -40,6 +55,35 @@ FLAGGED = re.compile(r"\d+ failed|not solved|did not converge")
 
 #: Optional modules whose absence skips the blocks or lines that need them.
 NEEDS = {"matplotlib": ("--plot", "rectipose.plot", "plot_"), "pyarrow": (".parquet", ".pq")}
+
+
+def rst_blocks(path, language):
+    """``[(line number, code)]`` of the ``.. code-block:: language`` directives of an .rst page."""
+    lines = path.read_text(encoding="utf-8").splitlines()
+    found = []
+    for number, line in enumerate(lines, 1):
+        directive = re.match(r"^(\s*)\.\. code-block:: (\w+)\s*$", line)
+        if not directive or directive.group(2) != language:
+            continue
+        indent, body, start = len(directive.group(1)), [], None
+        for offset, text in enumerate(lines[number:], number + 1):
+            if text.strip() and len(text) - len(text.lstrip()) <= indent:
+                break
+            if start is None and (not text.strip() or text.lstrip().startswith(":")):
+                continue  # the blank line and options after the directive
+            start = start or offset - 1
+            body.append(text)
+        found.append((start or number, textwrap.dedent("\n".join(body)).strip("\n")))
+    return found
+
+
+def sources(language):
+    """``[(where, line number, code)]``: README's fenced blocks of ``language``, then the pages'."""
+    found = [("README.md", number, code) for number, code in blocks(language)]
+    for page in PAGES:
+        where = str(page.relative_to(ROOT))
+        found += [(where, number, code) for number, code in rst_blocks(page, language)]
+    return found
 
 
 def blocks(language):
@@ -60,9 +104,9 @@ def blocks(language):
 
 
 def shell_lines():
-    """``[(line number, command)]`` of every shell block, continuations joined, comments dropped."""
+    """``[(where, line number, command)]`` of every shell block, continuations joined, comments dropped."""
     lines = []
-    for start, code in blocks("bash"):
+    for where, start, code in sources("bash"):
         pending, first = "", 0
         for offset, raw in enumerate(code.splitlines(), 1):
             text = re.sub(r"\s+#.*$", "", raw).strip() if not raw.lstrip().startswith("#") else ""
@@ -72,7 +116,7 @@ def shell_lines():
             if text.endswith("\\"):
                 pending += text[:-1] + " "
                 continue
-            lines.append((first, pending + text))
+            lines.append((where, first, pending + text))
             pending, first = "", 0
     return lines
 
@@ -130,7 +174,8 @@ def workdir(tmp_path, monkeypatch):
 
 
 def test_readme_has_code_blocks():
-    assert len(blocks("python")) >= 4 and len(shell_lines()) >= 8
+    assert len(blocks("python")) >= 1 and len(shell_lines()) >= 12
+    assert {where for where, _, _ in shell_lines()} >= {"README.md", "docs/tutorials/tables.rst"}
 
 
 def test_python_blocks_run_in_order(workdir):
@@ -149,30 +194,32 @@ def test_python_blocks_run_in_order(workdir):
 
 def test_shell_commands_run(workdir):
     ran = 0
-    for number, line in shell_lines():
+    for page, number, line in shell_lines():
         if "rectipose" not in line or any(key in line for key in SKIP) or missing_extra(line):
             continue
         status, stderr = run_line(line, workdir)
-        where = f"README.md:{number}: {line}\n{stderr[-2000:]}"
+        where = f"{page}:{number}: {line}\n{stderr[-2000:]}"
         assert "Traceback" not in stderr, where
         # 1 only for rows or trials that were flagged, as the summary line says
         assert status == 0 or (status == 1 and FLAGGED.search(stderr)), where
         ran += 1
-    assert ran >= 8
+    assert ran >= 12
 
 
 def test_toml_blocks_load_as_models(workdir):
     from rectipose.models import load_model
 
-    for start, code in blocks("toml"):
-        path = workdir / f"readme_{start}.toml"
+    found = sources("toml")
+    assert found, "no toml blocks: the scan is broken"
+    for where, start, code in found:
+        path = workdir / f"{Path(where).stem}_{start}.toml"
         path.write_text(code, encoding="utf-8")
         load_model(str(path))
 
 
 def test_skip_list_is_used():
-    """Every skipped line still exists in the README (a stale entry would hide nothing)."""
-    text = README.read_text(encoding="utf-8")
+    """Every skipped line still exists in the README or a page (a stale entry would hide nothing)."""
+    text = "\n".join(p.read_text(encoding="utf-8") for p in [README, *PAGES])
     for key in SKIP:
         assert key in text, f"SKIP entry {key!r} matches no README line"
 
@@ -185,6 +232,30 @@ def test_attribute_paths_in_the_readme_exist_after_a_plain_import():
         f"for name in {names!r}:\n"
         "    obj = rectipose\n"
         "    for part in name.split('.')[1:]:\n"
+        "        obj = getattr(obj, part)\n"
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+
+
+def test_attribute_paths_in_the_docs_pages_exist():
+    """Every ``rectipose.a.b`` written in a docs page names something (a module imported as needed)."""
+    built = {"_build", "generated"}  # Sphinx's output and autosummary's generated stubs
+    pages = sorted(p for p in (ROOT / "docs").rglob("*.rst") if not built & set(p.parts))
+    text = "\n".join(p.read_text(encoding="utf-8") for p in pages)
+    names = sorted(set(re.findall(r"\brectipose(?:\.[A-Za-z_]\w*)+", text)))
+    assert len(names) > 20, names
+    code = (
+        "import importlib, rectipose\n"
+        f"for name in {names!r}:\n"
+        "    parts = name.split('.')\n"
+        "    for cut in range(len(parts), 0, -1):\n"
+        "        try:\n"
+        "            obj = importlib.import_module('.'.join(parts[:cut]))\n"
+        "        except ImportError:\n"
+        "            continue\n"
+        "        break\n"
+        "    for part in parts[cut:]:\n"
         "        obj = getattr(obj, part)\n"
     )
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
