@@ -42,7 +42,10 @@ for name, b, a in zip(arm.point_names[1:], np.linalg.norm(before - true.points, 
 
 # %%
 
-views = {"side": ([0, 1], "X forward (mm)", "Y up (mm)"), "top": ([0, 2], "X forward (mm)", "Z right (mm)")}
+views = {
+    "side": ([0, 1], "X forward (mm)", "Y up (mm)"),
+    "top": ([0, 2], "X forward (mm)", "Z right (mm)"),
+}
 fig, axes = plt.subplots(1, 2, figsize=(11, 5))
 for ax, (view, (cols, xlabel, ylabel)) in zip(axes, views.items()):
     rectipose.plot.posture(true.points[:, cols], ax=ax, color="k", label="true")
