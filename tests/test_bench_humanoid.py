@@ -18,7 +18,7 @@ import _mjcf  # noqa: E402
 
 
 def _placed_tree():
-    """A small tree with everything the converter handles: a placed, turned root, offsets, slides, branches."""
+    """A small tree with all the converter handles: a placed, turned root, offsets, slides, branches."""
     off = Rotation.from_euler("ZXY", [20, -35, 50], degrees=True).as_matrix()
     return Linkage(
         [
