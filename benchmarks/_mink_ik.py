@@ -86,6 +86,7 @@ class MinkRectifier:
         slide = np.zeros(model.nv, dtype=bool)
         slide[model.jnt_dofadr[model.jnt_type == mujoco.mjtJoint.mjJNT_SLIDE]] = True
         self._cap = np.where(slide, max_slide_step, max_angle_step)
+        self.reached_at: int | None = None
 
     def solve(self, q_pred: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, int, float]:
         """Rectified ``qpos``, iterations and the final miss, from the prediction.
@@ -93,6 +94,7 @@ class MinkRectifier:
         ``target`` is the stacked body positions, shape (3 * n_bodies,).
         """
         cfg = self.configuration
+        self.reached_at = None  # the iteration at which the miss first met tol
         self.posture.target = q_pred
         self.points.target = target
         cfg.update(q_pred)
@@ -103,6 +105,8 @@ class MinkRectifier:
                 dq = dq / worst  # damped far from the solution (mink has no line search)
             cfg.integrate_inplace(dq, 1.0)
             miss = float(np.linalg.norm(self.points.compute_error(cfg)))
+            if self.reached_at is None and miss <= self.tol:
+                self.reached_at = it
             if miss <= self.tol and np.linalg.norm(self.posture.white @ dq) <= self.step_tol:
                 return cfg.q.copy(), it, miss
         return cfg.q.copy(), self.max_iter, miss
