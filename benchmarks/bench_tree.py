@@ -213,7 +213,8 @@ def _solver_row(
             "max_mahalanobis_theta_difference": float(
                 np.max(np.linalg.norm((theta - ex_theta) @ white.T, axis=1)[ok])
             ),
-            "solver_closer_than_exact": int(np.sum((dist < ex_dist - 1e-9)[ok])),
+            # > 0: the solver found a shorter distance than rectify's exact method (by this fraction)
+            "max_exact_distance_excess_relative": float(np.max((ex_dist / dist - 1)[ok])),
         },
     }
 
