@@ -167,3 +167,37 @@ def test_mink_agrees_with_exact():
         theta = q[qidx]
         np.testing.assert_allclose(np.linalg.norm(white @ (theta - pred[i])), exact.distance[i], rtol=1e-7)
         assert np.linalg.norm(white @ (theta - exact.theta[i])) < 1e-6
+
+
+def test_bench_tree_goals():
+    """The goals' verdicts: ratios to mink the right way round, bounds inclusive, n/a without mink."""
+    import bench_tree
+
+    def row(name, per_s):
+        return {"name": name, "postures_per_s": per_s, "us_per_posture": 1e6 / per_s}
+
+    rows = []
+    for cov in bench_tree.COVS:
+        rows += [
+            row(f"tree rectify exact, {cov}, batched", 20_000.0),  # 100 x mink's 200/s: passes
+            row(f"tree rectify exact, {cov}, one posture per call", 3_999.0),  # 19.995 x faster: fails
+            row(f"tree rectify paper, {cov}, batched", 99_999.0),  # fails
+        ]
+    rows.append(row("mink 1.3 (daqp), diagonal, one posture per call", 200.0))  # none for "full"
+    rows += [
+        row("seated reach rectify paper, batched", 1e7),
+        row("seated reach rectify exact, batched", 2.9e6),
+        row("seated reach rectify paper, one posture per call", 1e6 / 20.0),
+    ]
+    verdicts = {g["goal"]: g["pass"] for g in bench_tree.goals(rows)}
+    assert verdicts == {
+        "tree exact batched, diagonal: x mink's per-posture rate": True,
+        "tree exact one posture per call, diagonal: x faster than mink": False,
+        "tree paper batched, diagonal": False,
+        "tree exact batched, full: x mink's per-posture rate": None,
+        "tree exact one posture per call, full: x faster than mink": None,
+        "tree paper batched, full": False,
+        "seated reach paper batched": True,
+        "seated reach exact batched": False,
+        "seated reach paper one posture per call": True,
+    }
