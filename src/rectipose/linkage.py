@@ -912,6 +912,40 @@ class Linkage:
         except ValueError as exc:
             raise ValueError(f"In model file {str(path)!r}: {exc}") from None
 
+    def to_toml(self, path: str | Path) -> None:
+        """Write the linkage as a TOML model file (atomically; read back with :meth:`from_toml`)."""
+        from .io.toml import write_toml
+
+        write_toml(path, self)
+
+    @classmethod
+    def from_urdf(cls, path: str | Path, **kwargs: Any) -> Linkage:
+        """Load a linkage from a URDF file (see :func:`rectipose.io.linkage_from_urdf`)."""
+        from .io.urdf import linkage_from_urdf
+
+        return linkage_from_urdf(path, **kwargs)
+
+    @classmethod
+    def from_mjcf(cls, source: Any, **kwargs: Any) -> Linkage:
+        """Load a linkage from an MJCF file or a ``mujoco.MjModel`` (see :func:`rectipose.io.linkage_from_mjcf`)."""
+        from .io.mjcf import linkage_from_mjcf
+
+        return linkage_from_mjcf(source, **kwargs)
+
+    @classmethod
+    def from_bvh(cls, path: str | Path, **kwargs: Any) -> Linkage:
+        """Load the skeleton of a BVH file (see :func:`rectipose.io.read_bvh` for its frames)."""
+        from .io.bvh import linkage_from_bvh
+
+        return linkage_from_bvh(path, **kwargs)
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> Linkage:
+        """Load a linkage from a model file by its suffix: ``.toml``, ``.urdf``, ``.xml``/``.mjcf``, ``.bvh``."""
+        from .io import load_file
+
+        return load_file(path)
+
 
 _SEGMENT_KEYS = (
     "name",

@@ -107,7 +107,7 @@ def _common(p: argparse.ArgumentParser, command: str) -> None:
         "-m",
         "--model",
         required=True,
-        help="seated-reach | planar:L1,L2,... | PATH.toml (see `rectipose models`)",
+        help="seated-reach | planar:L1,L2,... | PATH.toml, .urdf, .xml/.mjcf (MJCF), .bvh (see `rectipose models`)",
     )
     p.add_argument(
         "--lengths",
@@ -377,7 +377,8 @@ def run_models(args: argparse.Namespace) -> int:
         )
         blocks.append(
             "PATH.toml\n  a model file; format: see examples/planar3.toml (a chain), "
-            "examples/tree_floating.toml (a tree with a floating root) and the README"
+            "examples/tree_floating.toml (a tree with a floating root) and the README; "
+            "PATH.urdf, PATH.xml/.mjcf (MJCF, needs mujoco) and PATH.bvh are read as well"
         )
     print("\n\n".join(blocks))
     return EXIT_OK

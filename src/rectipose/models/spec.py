@@ -5,8 +5,9 @@ A specification is one of
 - a built-in name from :data:`rectipose.models.BUILTIN`, e.g. ``"seated-reach"``;
 - ``"planar:L1,L2[,...]"``: a 2-D arm (:func:`rectipose.models.planar_arm`) with
   those segment lengths;
-- the path of a TOML model file (``*.toml``, format in ``examples/planar3.toml``
-  and :meth:`rectipose.Linkage.from_toml`).
+- the path of a model file: TOML (``*.toml``, format in ``examples/planar3.toml``
+  and :meth:`rectipose.Linkage.from_toml`), URDF (``*.urdf``), MJCF
+  (``*.xml``, ``*.mjcf``) or BVH (``*.bvh``), see :meth:`rectipose.Linkage.from_file`.
 
 Examples
 --------
@@ -27,6 +28,9 @@ from ..linkage import Linkage
 
 __all__ = ["load_model"]
 
+#: Suffixes of model files (:func:`rectipose.io.load_file`): TOML, URDF, MJCF, BVH.
+MODEL_SUFFIXES = (".toml", ".urdf", ".xml", ".mjcf", ".bvh")
+
 #: Prefix of the parametric planar-arm specification.
 PLANAR_PREFIX = "planar:"
 
@@ -35,7 +39,10 @@ def _valid_forms() -> str:
     from . import BUILTIN
 
     names = ", ".join(repr(n) for n in BUILTIN)
-    return f"valid models are the built-in {names}, 'planar:L1,L2,...' (segment lengths) or a PATH.toml file"
+    return (
+        f"valid models are the built-in {names}, 'planar:L1,L2,...' (segment lengths) or a PATH.toml file "
+        "(or .urdf, .xml/.mjcf, .bvh)"
+    )
 
 
 def _planar(spec: str) -> Linkage:
@@ -61,7 +68,7 @@ def load_model(spec: str | Path | Linkage, **kwargs: Any) -> Linkage:
     ----------
     spec : str, path or Linkage
         ``"seated-reach"`` (or any name in :data:`rectipose.models.BUILTIN`),
-        ``"planar:L1,L2,..."``, or the path of a TOML model file. A
+        ``"planar:L1,L2,..."``, or the path of a model file (TOML, URDF, MJCF, BVH). A
         :class:`~rectipose.Linkage` is returned unchanged.
     **kwargs
         Passed to the built-in constructor (e.g. ``lengths=``); not allowed for
@@ -93,10 +100,12 @@ def load_model(spec: str | Path | Linkage, **kwargs: Any) -> Linkage:
     if text.lower().startswith(PLANAR_PREFIX):
         return _planar(text)
     path = Path(text)
-    if path.suffix.lower() == ".toml" or path.is_file():
+    if path.suffix.lower() in MODEL_SUFFIXES or path.is_file():
         if not path.is_file():
             raise ValueError(f"Model file {text!r} not found")
-        return Linkage.from_toml(path)
+        if path.suffix.lower() in MODEL_SUFFIXES:
+            return Linkage.from_file(path)
+        return Linkage.from_toml(path)  # another suffix: a TOML model, as before
     close = difflib.get_close_matches(text, list(BUILTIN) + ["planar"], n=1)
     hint = f"; did you mean {close[0]!r}?" if close else ""
     raise ValueError(f"Unknown model {spec!r}: {_valid_forms()}{hint}")
