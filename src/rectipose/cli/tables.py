@@ -11,6 +11,7 @@ import argparse
 import sys
 
 from . import EXIT_FAILED_ROWS, EXIT_OK, UsageError
+from ._motion import is_motion_output, write_motion
 
 COLUMNS_HELP = """\
 columns (for a model with angles A, segments S and points P; axes x, y[, z]):
@@ -101,7 +102,18 @@ def _common(p: argparse.ArgumentParser, command: str) -> None:
 
     p.add_argument("input", metavar="INPUT", help="input: .csv, .csv.gz, .parquet, .pq, or - (CSV on stdin)")
     p.add_argument(
-        "-o", "--output", metavar="OUTPUT", default="-", help="output table, same formats (default: - stdout)"
+        "-o",
+        "--output",
+        metavar="OUTPUT",
+        default="-",
+        help="output table, same formats (default: - stdout); "
+        + (
+            "or .mot (OpenSim motion of the rectified coordinates, degrees) or .trc (markers at the points)"
+            if command == "rectify"
+            else "or .trc (markers at the points)"
+            if command == "forward"
+            else ""
+        ),
     )
     p.add_argument(
         "-m",
@@ -260,14 +272,27 @@ def _guard(run):
 def run_rectify(args: argparse.Namespace) -> int:
     """Run ``rectipose rectify``."""
     from ..tables import prior
-    from ..tables.files import rectify_file
 
     linkage = _model(args)
     degrees = not args.radians
     cov = prior.read_covariance(args.cov, linkage, degrees=degrees) if args.cov else None
-    report = rectify_file(
+    if is_motion_output(args.output):
+        from ..tables.columns import RECTIFIED
+
+        def table(path: str):
+            return _rectify(args, linkage, cov, degrees, path)
+
+        report = write_motion(args.output, linkage, table, coordinates=RECTIFIED, degrees=degrees)
+        return _finish(args, report)
+    return _finish(args, _rectify(args, linkage, cov, degrees, args.output))
+
+
+def _rectify(args: argparse.Namespace, linkage, cov, degrees: bool, output: str):
+    from ..tables.files import rectify_file
+
+    return rectify_file(
         args.input,
-        args.output,
+        output,
         linkage,
         cov,
         sd=args.sd,
@@ -281,7 +306,6 @@ def run_rectify(args: argparse.Namespace) -> int:
         chunksize=args.chunksize,
         progress=_progress(args),
     )
-    return _finish(args, report)
 
 
 @_guard
@@ -289,16 +313,24 @@ def run_forward(args: argparse.Namespace) -> int:
     """Run ``rectipose forward``."""
     from ..tables.files import forward_file
 
-    report = forward_file(
-        args.input,
-        args.output,
-        _model(args),
-        lengths=args.lengths,
-        degrees=not args.radians,
-        replace=args.replace,
-        chunksize=args.chunksize,
-        progress=_progress(args),
-    )
+    linkage = _model(args)
+
+    def table(path: str):
+        return forward_file(
+            args.input,
+            path,
+            linkage,
+            lengths=args.lengths,
+            degrees=not args.radians,
+            replace=args.replace,
+            chunksize=args.chunksize,
+            progress=_progress(args),
+        )
+
+    if is_motion_output(args.output):
+        report = write_motion(args.output, linkage, table, coordinates=None, degrees=not args.radians)
+    else:
+        report = table(args.output)
     return _finish(args, report)
 
 

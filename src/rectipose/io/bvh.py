@@ -267,17 +267,17 @@ def _bvh_layout(linkage) -> list[dict[str, Any]]:
         vector = seg.length * seg.direction
         coords = list(range(k, k + seg.dof))
         k += seg.dof
+        if seg.dof and np.any(vector):
+            raise ValueError(f"{bad}: segment {seg.name!r} has a joint and a length (not a BVH joint)")
         if parent in pending:
             if np.any(vector):
-                raise ValueError(f"{bad}: segment {seg.name!r} turns about a point off its end")
+                raise ValueError(f"{bad}: segment {seg.name!r} continues a fixed offset (not a BVH joint)")
             vector = pending.pop(parent)
             parent = parent_of[parent]
         if seg.point.endswith(AUX) and seg.dof == 0:
             pending[seg.point] = vector
             parent_of[seg.point] = parent
             continue
-        if seg.dof and np.any(vector):
-            raise ValueError(f"{bad}: segment {seg.name!r} has a joint and a length (not a BVH joint)")
         channels = []
         for axis, slide in zip(np.asarray(linkage.axes_local)[coords], linkage.is_slide[coords]):
             hit = [a for a in range(3) if np.array_equal(axis, eye[a])]
