@@ -13,6 +13,8 @@ from rectipose.io import mjcf
 
 mujoco = pytest.importorskip("mujoco")
 
+from _mujoco_jacobian import theta_jacobian  # noqa: E402
+
 DATA = Path(__file__).parent / "data"
 HUMANOID = DATA / "humanoid.xml"
 
@@ -38,6 +40,7 @@ def _mujoco_xpos(model, qpos):
     data = mujoco.MjData(model)
     data.qpos[:] = qpos
     mujoco.mj_kinematics(model, data)
+    mujoco.mj_comPos(model, data)  # (mj_jacBody's inputs)
     return data.xpos.copy(), data
 
 
@@ -88,32 +91,25 @@ def test_forward_kinematics_equals_mujoco(model, linkage):
 
 
 def test_jacobians_equal_mj_jacbody(model, linkage):
-    theta = _postures(linkage, 4, 2)
-    hinge_slide = [
-        (j, linkage.coordinate_names.index(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)))
-        for j in range(model.njnt)
-        if model.jnt_type[j] in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE)
-    ]
-    dofs = [model.jnt_dofadr[j] for j, _ in hinge_slide]
-    ours_cols = [k for _, k in hinge_slide]
-    others = [k for k in range(linkage.dof) if k not in ours_cols]  # free and ball: Euler angles
-    for th in theta:
+    # hinge and slide columns are mj_jacBody's; ball and free joints' Euler-angle columns are its
+    # body-frame angular-velocity columns times the Euler rates (tests/_mujoco_jacobian.py)
+    for th in _postures(linkage, 4, 2):
         _, data = _mujoco_xpos(model, mjcf.qpos_from_theta(model, th))
         for b in range(1, model.nbody):
-            jacp = np.zeros((3, model.nv))
-            mujoco.mj_jacBody(model, data, jacp, None, b)
             ours = linkage.jacobian(th, _body(model, b))
-            np.testing.assert_allclose(ours[:, ours_cols], jacp[:, dofs], rtol=0, atol=1e-12)
-        # Euler-angle columns: central differences of MuJoCo's own positions
-        hand = model.body("hand_l").id
-        ours = linkage.jacobian(th, "hand_l")
-        h = 1e-6
-        for k in others:
-            step = np.zeros(linkage.dof)
-            step[k] = h
-            up, _ = _mujoco_xpos(model, mjcf.qpos_from_theta(model, th + step))
-            down, _ = _mujoco_xpos(model, mjcf.qpos_from_theta(model, th - step))
-            np.testing.assert_allclose(ours[:, k], (up[hand] - down[hand]) / (2 * h), atol=1e-8)
+            np.testing.assert_allclose(ours, theta_jacobian(model, data, th, b), rtol=0, atol=1e-12)
+
+
+def test_euler_columns_equal_differences_of_mujoco_positions(model, linkage):
+    th = _postures(linkage, 1, 8)[0]
+    hand, h = model.body("hand_l").id, 1e-6
+    ours = linkage.jacobian(th, "hand_l")
+    for k in [*range(3, 6), *range(9, 12)]:  # the free joint's and the neck's Euler angles
+        step = np.zeros(linkage.dof)
+        step[k] = h
+        up, _ = _mujoco_xpos(model, mjcf.qpos_from_theta(model, th + step))
+        down, _ = _mujoco_xpos(model, mjcf.qpos_from_theta(model, th - step))
+        np.testing.assert_allclose(ours[:, k], (up[hand] - down[hand]) / (2 * h), atol=1e-8)
 
 
 def test_qpos_conversions_invert_each_other(model, linkage):

@@ -273,9 +273,8 @@ def _body_segments(model, builder, parent, body, pos, quat, joints, where) -> No
 def _layout(model: Any) -> list[tuple[int, int, int]]:
     """Per joint: (type, qpos address, first coordinate index)."""
     out, k = [], 0
-    for j in range(model.njnt):
-        kind = int(model.jnt_type[j])
-        out.append((kind, int(model.jnt_qposadr[j]), k))
+    for kind, adr in zip(np.asarray(model.jnt_type).tolist(), np.asarray(model.jnt_qposadr).tolist()):
+        out.append((kind, adr, k))
         k += {_FREE: 6, _BALL: 3}.get(kind, 1)
     return out
 
