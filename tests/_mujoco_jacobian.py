@@ -1,4 +1,4 @@
-"""MuJoCo's Jacobian (mj_jacBody, per qvel) in the coordinates of rectipose.io.mjcf (Euler angles for ball/free)."""
+"""MuJoCo's Jacobian (mj_jacBody, per qvel) in rectipose.io.mjcf's coordinates (Euler angles: ball, free)."""
 
 import mujoco
 import numpy as np

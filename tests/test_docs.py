@@ -92,6 +92,7 @@ def test_api_reference_covers_all():
     listed = set(re.findall(r"^   ([\w.]+)$", text, flags=re.M))
     missing = []
     for modname in ["rectipose", "rectipose.covariance", "rectipose.models", "rectipose.tables",
+                    "rectipose.io",
                     "rectipose.predict", "rectipose.simulate", "rectipose.study", "rectipose.experiment"]:
         if _missing("pandas") and modname in ("rectipose.tables", "rectipose.study", "rectipose.simulate"):
             continue

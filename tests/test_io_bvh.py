@@ -33,7 +33,9 @@ def _text(frames, frame_time=1 / 30):
     def emit(name, depth):
         _, parent, offset, channels = next(j for j in SKELETON if j[0] == name)
         pad = "\t" * depth
-        out.append(pad + ("End Site" if channels is None else ("ROOT " if parent is None else "JOINT ") + name))
+        out.append(
+            pad + ("End Site" if channels is None else ("ROOT " if parent is None else "JOINT ") + name)
+        )
         out.append(pad + "{")
         out.append(pad + "\tOFFSET " + " ".join(f"{v:.6f}" for v in offset))
         if channels is not None:
@@ -53,7 +55,7 @@ def _width():
 
 
 def _expected(row):
-    """Positions of every joint and end site: parent + R_parent (offset + positions), R = product of rotations."""
+    """Each joint's and end site's position: parent + R_parent (offset + positions); R: rotations' product."""
     pos, rot, k = {}, {}, 0
     for name, parent, offset, channels in SKELETON:
         p0 = np.zeros(3) if parent is None else pos[parent]
@@ -129,15 +131,29 @@ def test_write_refuses_a_linkage_not_in_bvh_layout(tmp_path):
 @pytest.mark.parametrize(
     "edit, match",
     [
-        (lambda t: t.rstrip("\n") + " 1.0\n", r"line \d+: expected \d+ values in frame 6 \(one per channel\), got"),
-        (lambda t: t.replace("Frames: 6", "Frames: 7"), r"expected 7 frames \(Frames: 7\), got 6"),
-        (lambda t: t.replace("Zrotation Yrotation Xrotation", "Zrotation Yrotation Wrotation"), "unknown channel 'Wrotation'"),
-        (lambda t: t.replace("CHANNELS 3 Zrotation Yrotation", "CHANNELS 4 Zrotation Yrotation"), "expected 4 channel names"),
         (
-            lambda t: t.replace("CHANNELS 3 Yrotation Xrotation Zrotation", "CHANNELS 3 Yrotation Xposition Zrotation", 1),
+            lambda t: t.rstrip("\n") + " 1.0\n",
+            r"line \d+: expected \d+ values in frame 6 \(one per channel\), got",
+        ),
+        (lambda t: t.replace("Frames: 6", "Frames: 7"), r"expected 7 frames \(Frames: 7\), got 6"),
+        (
+            lambda t: t.replace("Zrotation Yrotation Xrotation", "Zrotation Yrotation Wrotation"),
+            "unknown channel 'Wrotation'",
+        ),
+        (
+            lambda t: t.replace("CHANNELS 3 Zrotation Yrotation", "CHANNELS 4 Zrotation Yrotation"),
+            "expected 4 channel names",
+        ),
+        (
+            lambda t: t.replace(
+                "CHANNELS 3 Yrotation Xrotation Zrotation", "CHANNELS 3 Yrotation Xposition Zrotation", 1
+            ),
             "position channels of joint 'Head' before its rotation channels",
         ),
-        (lambda t: t.replace("OFFSET 0.000000 30.000000 0.000000", "OFFSET 0 30"), "expected 3 numbers|expected 3 finite"),
+        (
+            lambda t: t.replace("OFFSET 0.000000 30.000000 0.000000", "OFFSET 0 30"),
+            "expected 3 numbers|expected 3 finite",
+        ),
         (lambda t: t.replace("HIERARCHY", "HIERARCH"), r"line 1: expected 'HIERARCHY'"),
     ],
 )

@@ -129,7 +129,9 @@ def test_paths_and_from_file_agree(linkage):
     ):
         assert loaded.coordinate_names == linkage.coordinate_names
         assert loaded.point_names == linkage.point_names
-        np.testing.assert_array_equal(loaded.forward(np.full(linkage.dof, 0.3)), linkage.forward(np.full(linkage.dof, 0.3)))
+        np.testing.assert_array_equal(
+            loaded.forward(np.full(linkage.dof, 0.3)), linkage.forward(np.full(linkage.dof, 0.3))
+        )
 
 
 def test_ball_cone_limit_is_dropped_with_a_warning(tmp_path):

@@ -137,15 +137,20 @@ def test_cli_forward_writes_a_trc(body, tmp_path):
 def test_cli_rectify_on_a_bvh_skeleton(tmp_path):
     bvh = tmp_path / "walk.bvh"
     bvh.write_text(
-        "HIERARCHY\nROOT Hips\n{\n OFFSET 0 90 0\n CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation "
-        "Yrotation\n JOINT Arm\n {\n  OFFSET 20 10 0\n  CHANNELS 3 Zrotation Yrotation Xrotation\n  JOINT Hand\n"
-        "  {\n   OFFSET 25 0 0\n   CHANNELS 3 Yrotation Xrotation Zrotation\n   End Site\n   {\n    OFFSET 8 0 0\n"
-        "   }\n  }\n }\n}\nMOTION\nFrames: 2\nFrame Time: 0.04\n"
+        "HIERARCHY\nROOT Hips\n{\n OFFSET 0 90 0\n"
+        " CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n"
+        " JOINT Arm\n {\n  OFFSET 20 10 0\n  CHANNELS 3 Zrotation Yrotation Xrotation\n"
+        "  JOINT Hand\n  {\n   OFFSET 25 0 0\n   CHANNELS 3 Yrotation Xrotation Zrotation\n"
+        "   End Site\n   {\n    OFFSET 8 0 0\n   }\n  }\n }\n}\nMOTION\nFrames: 2\nFrame Time: 0.04\n"
         "0 90 0 0 0 0 10 20 30 5 5 5\n1 90 0 3 0 0 12 18 30 5 6 5\n"
     )
     skeleton, theta, _ = rectipose.io.read_bvh(bvh)
-    df = pd.DataFrame(np.where(skeleton.is_slide, theta, np.rad2deg(theta)), columns=list(skeleton.coordinate_names))
-    df[["Hand_end_target_x", "Hand_end_target_y", "Hand_end_target_z"]] = skeleton.forward(theta + 0.05)[:, -1]
+    df = pd.DataFrame(
+        np.where(skeleton.is_slide, theta, np.rad2deg(theta)), columns=list(skeleton.coordinate_names)
+    )
+    df[["Hand_end_target_x", "Hand_end_target_y", "Hand_end_target_z"]] = skeleton.forward(theta + 0.05)[
+        :, -1
+    ]
     src, out = tmp_path / "frames.csv", tmp_path / "out.csv"
     df.to_csv(src, index=False)
     assert main(["rectify", str(src), "-o", str(out), "--model", str(bvh), "-q"]) == 0
@@ -157,11 +162,23 @@ def test_cli_rectify_on_a_bvh_skeleton(tmp_path):
     "name, text, message",
     [
         ("bad.urdf", "<robot name='r'><link name='a'>", "Invalid XML in URDF file"),
-        ("bad.urdf", "<robot name='r'><link name='a'/><link name='b'/><joint name='j' type='screw'>"
-         "<parent link='a'/><child link='b'/></joint></robot>", "unknown joint type 'screw'"),
-        ("bad.xml", "<mujoco><worldbody><body><joint type='screw'/></body></worldbody></mujoco>", "Invalid MJCF"),
-        ("bad.bvh", "HIERARCHY\nROOT a\n{\nOFFSET 0 0 0\nCHANNELS 1 Xrotation\n}\nMOTION\nFrames: 1\n"
-         "Frame Time: 0.1\n1 2\n", "line 10: expected 1 values in frame 1"),
+        (
+            "bad.urdf",
+            "<robot name='r'><link name='a'/><link name='b'/><joint name='j' type='screw'>"
+            "<parent link='a'/><child link='b'/></joint></robot>",
+            "unknown joint type 'screw'",
+        ),
+        (
+            "bad.xml",
+            "<mujoco><worldbody><body><joint type='screw'/></body></worldbody></mujoco>",
+            "Invalid MJCF",
+        ),
+        (
+            "bad.bvh",
+            "HIERARCHY\nROOT a\n{\nOFFSET 0 0 0\nCHANNELS 1 Xrotation\n}\nMOTION\nFrames: 1\n"
+            "Frame Time: 0.1\n1 2\n",
+            "line 10: expected 1 values in frame 1",
+        ),
     ],
 )
 def test_cli_bad_model_files_exit_2_with_one_line(tmp_path, capsys, name, text, message):

@@ -1,4 +1,4 @@
-"""Rectification on a loaded whole-body MJCF model: hands and feet on targets, checked against SLSQP on MuJoCo."""
+"""Rectification on a loaded whole-body MJCF model: hands and feet on targets, against SLSQP on MuJoCo."""
 
 from __future__ import annotations
 

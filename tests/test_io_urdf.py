@@ -137,7 +137,9 @@ def test_floating_and_planar_joints_are_expanded(tmp_path):
     frame = Rotation.from_euler("xyz", [0.1, 0.2, 0.3]).as_matrix()  # URDF rpy: fixed axes
     t = np.array([0.4, -0.5, 0.6])
     np.testing.assert_allclose(arm.forward([*t, 0.3, 0.2, 0.1])[-1], [1, 2, 3] + frame @ t, atol=1e-15)
-    plane = rectipose.Linkage.from_urdf(_urdf(tmp_path, _joint("planar", '<axis xyz="0 0 2"/>'), name="p.urdf"))
+    plane = rectipose.Linkage.from_urdf(
+        _urdf(tmp_path, _joint("planar", '<axis xyz="0 0 2"/>'), name="p.urdf")
+    )
     assert list(plane.coordinate_names) == ["j_tu", "j_tv", "j"]
     jac = plane.jacobian([0.0, 0.0, 0.0], "b")
     np.testing.assert_allclose(jac[2, :2], 0.0, atol=1e-15)  # the slides lie in the plane normal to z
@@ -162,8 +164,14 @@ def test_missing_mesh_is_ignored(tmp_path):
         (_joint("screw"), r"unknown joint type 'screw' of joint 'j' \(line 4\)"),
         (_joint(extra="<axis/>"), r"joint 'j': expected attribute 'xyz' of <axis> \(line 6\)"),
         (_joint(extra='<axis xyz="0 0 0"/>'), r"joint 'j': expected a non-zero axis \(line 6\)"),
-        (_joint(extra='<axis xyz="0 x 1"/>'), r"expected 3 finite number\(s\) for 'xyz' of <axis> \(line 6\)"),
-        ('<joint name="j" type="fixed"><parent link="a"/></joint>', r"expected <child link=...> in joint 'j'"),
+        (
+            _joint(extra='<axis xyz="0 x 1"/>'),
+            r"expected 3 finite number\(s\) for 'xyz' of <axis> \(line 6\)",
+        ),
+        (
+            '<joint name="j" type="fixed"><parent link="a"/></joint>',
+            r"expected <child link=...> in joint 'j'",
+        ),
         (_joint().replace('"b"', '"c"'), r"unknown child link 'c' of joint 'j'"),
         ("", r"expected one root link .*\['a', 'b'\]"),
         (_joint() + "<joint", r"Invalid XML in URDF file '.*bad\.urdf', line 8"),

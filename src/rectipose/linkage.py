@@ -927,7 +927,7 @@ class Linkage:
 
     @classmethod
     def from_mjcf(cls, source: Any, **kwargs: Any) -> Linkage:
-        """Load a linkage from an MJCF file or a ``mujoco.MjModel`` (see :func:`rectipose.io.linkage_from_mjcf`)."""
+        """Load a linkage from an MJCF file or ``mujoco.MjModel`` (:func:`rectipose.io.linkage_from_mjcf`)."""
         from .io.mjcf import linkage_from_mjcf
 
         return linkage_from_mjcf(source, **kwargs)
@@ -941,7 +941,7 @@ class Linkage:
 
     @classmethod
     def from_file(cls, path: str | Path) -> Linkage:
-        """Load a linkage from a model file by its suffix: ``.toml``, ``.urdf``, ``.xml``/``.mjcf``, ``.bvh``."""
+        """Load a linkage from a model file by suffix: ``.toml``, ``.urdf``, ``.xml``/``.mjcf``, ``.bvh``."""
         from .io import load_file
 
         return load_file(path)

@@ -36,6 +36,7 @@ EXTRAS = {
     "numba": ("The compiled kernels need numba", "fast", ""),
     "dask": ("Dask frames need dask", "dask", ""),
     "distributed": ("Dask frames need distributed", "dask", ""),
+    "mujoco": ("MJCF models (.xml, .mjcf) need mujoco", "mujoco", " (or use a .urdf or .toml model)"),
 }
 
 

@@ -119,7 +119,8 @@ def _common(p: argparse.ArgumentParser, command: str) -> None:
         "-m",
         "--model",
         required=True,
-        help="seated-reach | planar:L1,L2,... | PATH.toml, .urdf, .xml/.mjcf (MJCF), .bvh (see `rectipose models`)",
+        help="seated-reach | planar:L1,L2,... | PATH.toml, .urdf, .xml/.mjcf (MJCF), .bvh "
+        "(see `rectipose models`)",
     )
     p.add_argument(
         "--lengths",

@@ -2,13 +2,14 @@
 
 Readers (each also a :class:`~rectipose.Linkage` classmethod):
 
-- :func:`linkage_from_urdf` (:mod:`.urdf`, the standard library's XML parser);
-- :func:`linkage_from_mjcf` (:mod:`.mjcf`, MuJoCo's compiler:
+- :func:`~rectipose.io.linkage_from_urdf` (``rectipose.io.urdf``, the standard library's XML parser);
+- :func:`~rectipose.io.linkage_from_mjcf` (``rectipose.io.mjcf``, MuJoCo's compiler:
   ``pip install "rectipose[mujoco]"``), also from a compiled ``mujoco.MjModel``;
-- :func:`read_bvh` (:mod:`.bvh`): skeleton, frames and frame time;
-- :func:`load_file`: by suffix (``.toml``, ``.urdf``, ``.xml``/``.mjcf``, ``.bvh``).
+- :func:`~rectipose.io.read_bvh` (``rectipose.io.bvh``): skeleton, frames and frame time;
+- :func:`~rectipose.io.load_file`: by suffix (``.toml``, ``.urdf``, ``.xml``/``.mjcf``, ``.bvh``).
 
-Writers (atomic): :func:`write_bvh`, :func:`write_mot`, :func:`write_trc`, :func:`write_toml`.
+Writers (atomic): :func:`~rectipose.io.write_bvh`, :func:`~rectipose.io.write_mot`,
+:func:`~rectipose.io.write_trc`, :func:`~rectipose.io.write_toml`.
 
 Points are the file's links/bodies/joints, named by them, at their frame
 origins in the file's world frame and unit; coordinates follow the file's
@@ -50,7 +51,7 @@ SUFFIXES = {".toml": "toml", ".urdf": "urdf", ".xml": "mjcf", ".mjcf": "mjcf", "
 
 
 def load_file(path: str | os.PathLike):
-    """A linkage from a model file, by its suffix (see :data:`SUFFIXES`).
+    """A linkage from a model file, by its suffix (see :data:`~rectipose.io.SUFFIXES`).
 
     Raises
     ------
@@ -62,9 +63,7 @@ def load_file(path: str | os.PathLike):
     p = Path(path)
     kind = SUFFIXES.get(p.suffix.lower())
     if kind is None:
-        raise ValueError(
-            f"Expected a model file ending in {', '.join(SUFFIXES)}, got {str(path)!r}"
-        )
+        raise ValueError(f"Expected a model file ending in {', '.join(SUFFIXES)}, got {str(path)!r}")
     if kind == "toml":
         return Linkage.from_toml(p)
     return {"urdf": linkage_from_urdf, "mjcf": linkage_from_mjcf, "bvh": linkage_from_bvh}[kind](p)

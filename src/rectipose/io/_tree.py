@@ -9,7 +9,7 @@ frame whose joint moves and whose translation is not zero becomes two
 segments: a fixed one from the parent's point to an auxiliary point at the
 joint origin, named ``<frame>.joint``, and the moving one from there to the
 frame's own point. :class:`TreeBuilder` does this bookkeeping for the readers
-(:mod:`.urdf`, :mod:`.mjcf`, :mod:`.bvh`).
+(``rectipose.io.urdf``, ``rectipose.io.mjcf``, ``rectipose.io.bvh``).
 
 Naming: points are the frames' names (auxiliary points contain a dot:
 ``<frame>.joint``, and for an MJCF body whose joints have several anchors
@@ -56,7 +56,7 @@ class TreeBuilder:
         self.rows.append(row)
 
     def fixed(self, parent: str, point: str, vector: Any, offset: Any = None) -> None:
-        """A rigid segment: ``point`` at ``vector`` (in ``parent``'s frame) from ``parent``, turned by ``offset``.
+        """A rigid segment: ``point`` at ``vector`` (in ``parent``'s frame) from ``parent``, then ``offset``.
 
         Parameters
         ----------

@@ -15,7 +15,7 @@ is a few keywords). Conventions, as BVH readers use them:
   file has degrees), position channels slides in the file's unit;
 - a joint's position channels must come before its rotation channels (the
   usual layout); a joint with a nonzero ``OFFSET`` and channels adds an
-  auxiliary point ``<joint>.joint`` (see :mod:`._tree`).
+  auxiliary point ``<joint>.joint`` (see ``rectipose.io._tree``).
 
 BVH does not state its length unit: ``unit=`` labels it (default ``"cm"``);
 numbers are never scaled.
@@ -36,9 +36,7 @@ from ._tree import AUX, TreeBuilder
 __all__ = ["read_bvh", "write_bvh", "linkage_from_bvh", "CHANNELS"]
 
 #: BVH channel names and (kind, axis index).
-CHANNELS = {
-    f"{a}{kind}": (kind, i) for kind in ("position", "rotation") for i, a in enumerate("XYZ")
-}
+CHANNELS = {f"{a}{kind}": (kind, i) for kind in ("position", "rotation") for i, a in enumerate("XYZ")}
 
 _ROOT = "world"
 
@@ -135,7 +133,9 @@ def _parse(path: Path) -> tuple[list[dict[str, Any]], np.ndarray, float]:
                         n,
                     )
                 if len(set(names)) != len(names):
-                    raise lines.error(f"expected each channel once in joint {name!r}, got {' '.join(names)}", n)
+                    raise lines.error(
+                        f"expected each channel once in joint {name!r}, got {' '.join(names)}", n
+                    )
                 joint["channels"] = names
             elif head in ("JOINT", "End") and not end:
                 if head == "End":
@@ -246,12 +246,12 @@ def read_bvh(path: str | os.PathLike, *, unit: str = "cm", name: str | None = No
 
 
 def linkage_from_bvh(path: str | os.PathLike, *, unit: str = "cm", name: str | None = None):
-    """The skeleton of a BVH file as a linkage (see :func:`read_bvh`; the frames are checked, not kept)."""
+    """The skeleton of a BVH file as a linkage (:func:`~rectipose.io.read_bvh` also returns the frames)."""
     return read_bvh(path, unit=unit, name=name)[0]
 
 
 def _bvh_layout(linkage) -> list[dict[str, Any]]:
-    """The BVH joints of a linkage in BVH layout (as :func:`read_bvh` builds it), root outwards."""
+    """The BVH joints of a linkage in BVH layout (as ``read_bvh`` builds it), root outwards."""
     bad = f"Expected a linkage in BVH layout (as read_bvh returns) for write_bvh, got {linkage.name!r}"
     if linkage.dim != 3 or linkage.placed_root:
         raise ValueError(f"{bad}: it is 2-D or has a placed root")
@@ -300,14 +300,14 @@ def _number(x: float) -> str:
 
 
 def write_bvh(path: str | os.PathLike, linkage, theta: Any, frame_time: float) -> None:
-    """Write a skeleton and its motion as a BVH file (atomically), the inverse of :func:`read_bvh`.
+    """Write a skeleton and its motion as a BVH file (atomically): :func:`~rectipose.io.read_bvh` reversed.
 
     Parameters
     ----------
     path : str or path
         The ``.bvh`` file to write.
     linkage : Linkage
-        In BVH layout (as :func:`read_bvh` returns it, or a TOML written from one):
+        In BVH layout (as :func:`~rectipose.io.read_bvh` returns it, or a TOML written from one):
         fixed segments for offsets, zero-length segments with unit axes for joints.
     theta : array_like, shape (n_frames, dof) or (dof,)
         Radians for angles, the linkage's unit for slides.

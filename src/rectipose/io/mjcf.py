@@ -25,7 +25,7 @@ Conventions:
 - mesh files that cannot be found are replaced by a small placeholder (the
   kinematics never use them); sites, tendons and equality constraints are not read.
 
-:func:`theta_from_qpos` and :func:`qpos_from_theta` convert postures.
+:func:`~rectipose.io.theta_from_qpos` and :func:`~rectipose.io.qpos_from_theta` convert postures.
 """
 
 from __future__ import annotations
@@ -139,7 +139,10 @@ def _runs(model: Any, joints: list[int]) -> list[dict[str, Any]]:
         if not cur["hinges"]:
             cur["anchor"] = pos
             if first_ref:
-                cur["ref"] = (np.array(model.jnt_axis[j], dtype=float), float(model.qpos0[model.jnt_qposadr[j]]))
+                cur["ref"] = (
+                    np.array(model.jnt_axis[j], dtype=float),
+                    float(model.qpos0[model.jnt_qposadr[j]]),
+                )
         cur["hinges"].append(j)
     return runs
 
@@ -166,7 +169,6 @@ def linkage_from_mjcf(source: str | os.PathLike | Any, *, name: str | None = Non
         A file MuJoCo cannot compile (naming the file, element and line), or a
         model without any joint.
     """
-    mujoco = _mujoco()
     model = compile_mjcf(source)
     where = repr(str(source)) if isinstance(source, (str, os.PathLike)) else "the MjModel"
     if name is None:
@@ -280,12 +282,12 @@ def _layout(model: Any) -> list[tuple[int, int, int]]:
 
 
 def theta_from_qpos(model: Any, qpos: Any) -> np.ndarray:
-    """Coordinates of :func:`linkage_from_mjcf`'s linkage from MuJoCo ``qpos``.
+    """Coordinates of :func:`~rectipose.io.linkage_from_mjcf`'s linkage from MuJoCo ``qpos``.
 
     Parameters
     ----------
     model : mujoco.MjModel or path
-        The model (as given to :func:`linkage_from_mjcf`).
+        The model (as given to :func:`~rectipose.io.linkage_from_mjcf`).
     qpos : array_like, shape (..., nq)
 
     Returns
@@ -314,7 +316,7 @@ def theta_from_qpos(model: Any, qpos: Any) -> np.ndarray:
 
 
 def qpos_from_theta(model: Any, theta: Any) -> np.ndarray:
-    """MuJoCo ``qpos`` from the coordinates of :func:`linkage_from_mjcf`'s linkage (inverse of the above).
+    """MuJoCo ``qpos`` from coordinates of :func:`~rectipose.io.linkage_from_mjcf`'s linkage (the inverse).
 
     Parameters
     ----------

@@ -1,13 +1,13 @@
 """Postures out in OpenSim's formats: a motion (``.mot``) and a marker file (``.trc``).
 
-- :func:`write_mot`: coordinates as an OpenSim motion (Storage) file: the
+- :func:`~rectipose.io.write_mot`: coordinates as an OpenSim motion (Storage) file: the
   header OpenSim writes itself (name, ``version=1``, ``nRows``, ``nColumns``
   counting the ``time`` column, ``inDegrees=yes``, ``endheader``), then a
   tab-separated table with a ``time`` column and one column per coordinate,
   named by the linkage's coordinate names; angles in degrees, slides in the
   linkage's unit (OpenSim expects metres: a model read from URDF or MJCF is in
   metres).
-- :func:`write_trc`: point positions as a Motion Analysis / OpenSim marker
+- :func:`~rectipose.io.write_trc`: point positions as a Motion Analysis / OpenSim marker
   file: the three header lines (``PathFileType 4 (X/Y/Z)``, ``DataRate
   CameraRate NumFrames NumMarkers Units OrigDataRate OrigDataStartFrame
   OrigNumFrames`` and their values), the marker names over their ``X<i> Y<i>
@@ -45,7 +45,9 @@ def _time(time: Any, n: int, rate: float | None) -> np.ndarray:
         return np.arange(n) / (rate or 1.0)
     t = check_array(time, "time").reshape(-1)
     if t.shape != (n,) or not np.all(np.isfinite(t)):
-        raise ValueError(f"Expected time of shape ({n},) with finite values (one per frame), got {np.shape(time)}")
+        raise ValueError(
+            f"Expected time of shape ({n},) with finite values (one per frame), got {np.shape(time)}"
+        )
     if n > 1 and np.any(np.diff(t) <= 0):
         raise ValueError("Expected increasing time values (one per frame)")
     return t
@@ -123,7 +125,7 @@ def write_trc(
     rate : float, optional
         Frames per second for ``DataRate`` (default: from ``time`` if evenly spaced, else 1).
     markers : list of str, optional
-        The points to write (default: :func:`marker_names`, all but the auxiliary ones).
+        The points to write (default: :func:`~rectipose.io.marker_names`, all but the auxiliary ones).
     """
     from .._validation import check_name
 
@@ -133,7 +135,8 @@ def write_trc(
         pts = pts[None]
     if pts.ndim != 3 or pts.shape[1] != linkage.n_points:
         raise ValueError(
-            f"Expected points of shape (n_frames, {linkage.n_points}, {linkage.dim}), got shape {np.shape(points)}"
+            f"Expected points of shape (n_frames, {linkage.n_points}, {linkage.dim}), "
+            f"got shape {np.shape(points)}"
         )
     if rate is not None and not (isinstance(rate, (int, float)) and not isinstance(rate, bool) and rate > 0):
         raise ValueError(f"Expected a positive rate (frames per second), got {rate!r}")
@@ -142,7 +145,11 @@ def write_trc(
     if rate is None:
         steps = np.diff(t)
         rate = float(1.0 / steps[0]) if n > 1 and np.allclose(steps, steps[0], rtol=1e-9) else 1.0
-    names = marker_names(linkage) if markers is None else [check_name(m, linkage.point_names, "point") for m in markers]
+    names = (
+        marker_names(linkage)
+        if markers is None
+        else [check_name(m, linkage.point_names, "point") for m in markers]
+    )
     index = [linkage.point_names.index(m) for m in names]
     xyz = np.zeros((n, len(index), 3))
     xyz[..., : linkage.dim] = pts[:, index]

@@ -1,6 +1,6 @@
 """URDF models: a :class:`~rectipose.Linkage` from the kinematic part of a URDF file.
 
-Read with the standard library's XML parser (:mod:`._xml`): the kinematic
+Read with the standard library's XML parser (``rectipose.io._xml``): the kinematic
 subset of URDF is small (``<link name>``, ``<joint name type>`` with
 ``<parent link>``, ``<child link>``, ``<origin xyz rpy>``, ``<axis xyz>`` and
 ``<limit lower upper>``), and the libraries that read URDF also load meshes
@@ -29,7 +29,7 @@ Conventions:
   with a warning;
 - a joint moving a frame whose origin is away from its parent link's origin
   adds an auxiliary point ``<child>.joint`` at the joint origin (see
-  :mod:`._tree`).
+  ``rectipose.io._tree``).
 """
 
 from __future__ import annotations
@@ -152,9 +152,7 @@ def _build(robot: Element, file: str, name: str | None):
         seen.add(jname)
         kind = joint.get("type")
         if kind not in JOINT_TYPES:
-            raise ValueError(
-                f"unknown joint type {kind!r} of {where}: expected one of {sorted(JOINT_TYPES)}"
-            )
+            raise ValueError(f"unknown joint type {kind!r} of {where}: expected one of {sorted(JOINT_TYPES)}")
         for tag in ("parent", "child"):
             el = joint.find(tag)
             if el is None or not el.get("link"):
@@ -190,7 +188,9 @@ def _build(robot: Element, file: str, name: str | None):
         if axis_el is not None:
             axis = _numbers(axis_el, "xyz", 3, None, where)
             if not np.linalg.norm(axis) > 0:
-                raise ValueError(f"{where}: expected a non-zero axis (line {axis_el.line}), got {axis.tolist()}")
+                raise ValueError(
+                    f"{where}: expected a non-zero axis (line {axis_el.line}), got {axis.tolist()}"
+                )
             axis = axis / np.linalg.norm(axis)
         limit_el = joint.find("limit")
         limits = None
