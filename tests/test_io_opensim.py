@@ -190,3 +190,26 @@ def test_cli_bad_model_files_exit_2_with_one_line(tmp_path, capsys, name, text, 
     assert code == 2 and message in err and name in err, err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert not (tmp_path / "out.mot").exists()
+
+
+def test_cli_without_mujoco_says_which_extra(tmp_path, capsys, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "mujoco", None)  # as if not installed
+    (tmp_path / "in.csv").write_text("a\n1\n")
+    (tmp_path / "robot.xml").write_text("<mujoco/>")
+    code = main(["forward", str(tmp_path / "in.csv"), "--model", str(tmp_path / "robot.xml")])
+    err = capsys.readouterr().err
+    assert code == 2 and "pip install 'rectipose[mujoco]'" in err and len(err.strip().splitlines()) == 1
+
+
+def test_from_file_picks_by_suffix(tmp_path):
+    with pytest.raises(
+        ValueError, match=r"ending in \.toml, \.urdf, \.xml, \.mjcf, \.bvh, got '.*model\.txt'"
+    ):
+        rectipose.Linkage.from_file(tmp_path / "model.txt")
+    assert (
+        rectipose.Linkage.from_file(URDF).coordinate_names
+        == rectipose.Linkage.from_urdf(URDF).coordinate_names
+    )
+    assert rectipose.models.load_model(str(URDF)).dof == 14

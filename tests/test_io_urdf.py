@@ -77,9 +77,14 @@ def test_pinocchio_agrees_where_installed(linkage):
     model = pin.buildModelFromUrdf(str(HUMANOID))
     data = model.createData()
     for th in _postures(linkage, 5, 5):
-        q = np.zeros(model.nq)
+        q = pin.neutral(model)
         for name in MOVABLE:
-            q[model.joints[model.getJointId(name)].idx_q] = th[linkage.coordinate_names.index(name)]
+            joint = model.joints[model.getJointId(name)]
+            value = th[linkage.coordinate_names.index(name)]
+            if joint.nq == 2:  # a continuous joint: (cos, sin)
+                q[joint.idx_q : joint.idx_q + 2] = np.cos(value), np.sin(value)
+            else:
+                q[joint.idx_q] = value
         pin.forwardKinematics(model, data, q)
         pin.updateFramePlacements(model, data)
         pts = linkage.forward(th)
