@@ -187,3 +187,43 @@ def test_bad_files_name_file_element_and_line(tmp_path, joints, match):
     with pytest.raises(ValueError, match=match) as info:
         rectipose.Linkage.from_urdf(path)
     assert "bad.urdf" in str(info.value) and "\n" not in str(info.value)
+
+
+def test_a_serial_urdf_arm_stays_a_serial_chain(tmp_path):
+    joints = "".join(
+        f'<joint name="q{i}" type="revolute"><parent link="l{i}"/><child link="l{i + 1}"/>'
+        f'<origin xyz="0.3 0 0.05" rpy="0 0.1 0"/><axis xyz="0 0 1"/>'
+        f'<limit lower="-2" upper="2" effort="1" velocity="1"/></joint>'
+        for i in range(3)
+    )
+    joints += (
+        '<joint name="t" type="fixed"><parent link="l3"/><child link="tool"/><origin xyz="0.2 0 0"/></joint>'
+    )
+    path = tmp_path / "arm.urdf"
+    links = "".join(f'<link name="l{i}"/>' for i in range(4)) + '<link name="tool"/>'
+    path.write_text(f'<robot name="arm">{links}{joints}</robot>')
+    arm = rectipose.Linkage.from_urdf(path)
+    assert not arm.is_tree and arm.is_serial_rotational  # the compiled kernels serve it
+    assert list(arm.point_names) == ["l0", "l1.joint", "l1", "l2.joint", "l2", "l3.joint", "l3", "tool"]
+    pred = np.array([0.3, -0.4, 0.5])
+    target = arm.forward(pred + 0.1)[-1]
+    res = rectipose.rectify(arm, pred, target, method="exact", point="tool")
+    assert str(res.status) == "ok"
+
+
+def test_toml_writer_quotes_names_and_writes_infinite_limits(tmp_path):
+    arm = rectipose.Linkage(
+        [
+            rectipose.Segment('upper "arm"', "élbow", 0.3, axes="ZX", limits=[[-1, 1], [-np.inf, np.inf]]),
+            rectipose.Segment("fore\\arm", "hand", 0.25, axes="Z"),
+        ],
+        name="quote's",
+        unit="m",
+    )
+    path = tmp_path / "arm.toml"
+    arm.to_toml(path)
+    again = rectipose.Linkage.from_toml(path)
+    assert again.segment_names == arm.segment_names and again.point_names == arm.point_names
+    np.testing.assert_allclose(again.limits, arm.limits, rtol=1e-15)
+    with pytest.raises(ValueError, match=r"ending in \.toml"):
+        arm.to_toml(tmp_path / "arm.json")
