@@ -73,7 +73,7 @@ def _rpy(rpy: np.ndarray) -> np.ndarray:
     return Rotation.from_euler("xyz", rpy).as_matrix()  # extrinsic x, y, z: Rz(yaw) Ry(pitch) Rx(roll)
 
 
-def _order(joints: list[Element], children: dict[str, Element], root: str) -> list[Element]:
+def _order(joints: list[Element], root: str) -> list[Element]:
     """The joints root outwards, in document order where the document allows it."""
     placed = {root}
     order: list[Element] = []
@@ -168,7 +168,7 @@ def _build(robot: Element, file: str, name: str | None):
         raise ValueError(f"expected one root link (a link that is no joint's child), got {roots}")
     builder = TreeBuilder(roots[0])
     mimics = []
-    for joint in _order(joints, children, roots[0]):
+    for joint in _order(joints, roots[0]):
         jname = joint.get("name")
         where = f"joint {jname!r}"
         kind = joint.get("type")
