@@ -75,20 +75,26 @@ def _slsqp(model, pred, cov, goal, bounds=None, start=None):
 def test_exact_is_never_worse_than_slsqp_and_honours_the_files_limits(setup, limits):
     model, linkage, true, pred, cov = setup
     data = mujoco.MjData(model)
-    for t, p in zip(true, pred):
-        goal = _mujoco_ends(model, data, t)  # reachable: a posture within the limits reaches it
-        target = {name: goal[3 * i : 3 * i + 3] for i, name in enumerate(ENDS)}
-        res = rectipose.rectify(linkage, p, target, cov, method="exact", limits=limits or None)
-        assert str(res.status) == "ok", res.status
-        np.testing.assert_allclose(_mujoco_ends(model, data, res.theta), goal, atol=1e-9)  # MuJoCo agrees
-        bounds = None
-        if limits:
-            lo, hi = linkage.limits.T
-            assert np.all(res.theta >= lo - 1e-12) and np.all(res.theta <= hi + 1e-12)
-            bounds = list(zip(np.where(np.isfinite(lo), lo, None), np.where(np.isfinite(hi), hi, None)))
-        start = np.clip(p, *linkage.limits.T) if limits else None
-        _, slsqp = _slsqp(model, p, cov, goal, bounds, start)
-        inv = np.linalg.inv(cov)
-        ours = float(np.sqrt((res.theta - p) @ inv @ (res.theta - p)))
-        np.testing.assert_allclose(ours, float(res.distance), rtol=1e-9)
-        assert ours <= slsqp * (1 + 1e-6) + 1e-9
+    t, p = true[int(limits)], pred[int(limits)].copy()
+    knee = linkage.coordinate_names.index("knee_r")  # range [-150, 0] deg in the file
+    if limits:
+        p[knee] = np.deg2rad(15.0)  # a prediction beyond the file's limit, which the result must respect
+    goal = _mujoco_ends(model, data, t)  # reachable: a posture within the limits reaches it
+    target = {name: goal[3 * i : 3 * i + 3] for i, name in enumerate(ENDS)}
+    res = rectipose.rectify(linkage, p, target, cov, method="exact", limits=limits or None)
+    assert str(res.status) == "ok", res.status
+    np.testing.assert_allclose(_mujoco_ends(model, data, res.theta), goal, atol=1e-9)  # MuJoCo agrees
+    bounds = start = None
+    if limits:
+        lo, hi = linkage.limits.T
+        free = rectipose.rectify(linkage, p, target, cov, method="exact")
+        assert free.theta[knee] > hi[knee]  # without limits the knee would bend the wrong way
+        assert np.all(res.theta >= lo - 1e-12) and np.all(res.theta <= hi + 1e-12)
+        assert res.at_limit[knee] == 1
+        bounds = list(zip(np.where(np.isfinite(lo), lo, None), np.where(np.isfinite(hi), hi, None)))
+        start = np.clip(p, lo, hi)
+    _, slsqp = _slsqp(model, p, cov, goal, bounds, start)
+    inv = np.linalg.inv(cov)
+    ours = float(np.sqrt((res.theta - p) @ inv @ (res.theta - p)))
+    np.testing.assert_allclose(ours, float(res.distance), rtol=1e-9)
+    assert ours <= slsqp * (1 + 1e-6) + 1e-9

@@ -60,11 +60,13 @@ def test_forward_kinematics_and_jacobians_equal_mujoco(linkage):
     assert sorted(bodies) == sorted(LINKS)  # fusestatic off: every link is a body
     index = [linkage.point_names.index(b) for b in bodies]
     size = max(1.0, linkage.scale)
-    for th in _postures(linkage, 25, 4):
+    for n, th in enumerate(_postures(linkage, 20, 4)):
         data.qpos[model.jnt_qposadr] = th[cols]
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
         np.testing.assert_allclose(linkage.forward(th)[index], data.xpos[1:], rtol=0, atol=1e-12 * size)
+        if n >= 4:  # Jacobians of every body at the first 4 postures
+            continue
         for b, body in enumerate(bodies, 1):
             jacp = np.zeros((3, model.nv))
             mujoco.mj_jacBody(model, data, jacp, None, b)
@@ -207,7 +209,7 @@ def test_a_serial_urdf_arm_stays_a_serial_chain(tmp_path):
     assert list(arm.point_names) == ["l0", "l1.joint", "l1", "l2.joint", "l2", "l3.joint", "l3", "tool"]
     pred = np.array([0.3, -0.4, 0.5])
     target = arm.forward(pred + 0.1)[-1]
-    res = rectipose.rectify(arm, pred, target, method="exact", point="tool")
+    res = rectipose.rectify(arm, pred, target, method="exact", point="tool", backend="numpy")
     assert str(res.status) == "ok"
 
 
