@@ -39,7 +39,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="write a figure of the median errors: .png, .pdf or .svg (needs matplotlib)",
     )
     p.add_argument(
-        "--model", default="seated-reach", help="model: built-in name or PATH.toml (default seated-reach)"
+        "--model",
+        default="seated-reach",
+        help="model: built-in name or a model file PATH.toml, .urdf, .xml/.mjcf, .bvh (default seated-reach)",
     )
     p.add_argument(
         "--covariates",
