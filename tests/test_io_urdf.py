@@ -91,7 +91,7 @@ def test_pinocchio_agrees_where_installed(linkage):
         pin.updateFramePlacements(model, data)
         pts = linkage.forward(th)
         for link in LINKS:
-            frame = model.getFrameId(link)
+            frame = model.getFrameId(link, pin.FrameType.BODY)  # (a fixed joint shares the name)
             np.testing.assert_allclose(
                 pts[linkage.point_names.index(link)], data.oMf[frame].translation, atol=1e-12
             )
