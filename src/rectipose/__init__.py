@@ -13,7 +13,15 @@ from numpy import deg2rad, rad2deg
 from . import covariance, models
 from .exceptions import RectificationError
 from .linkage import Linkage, Segment
-from .rectify import Rectification, precompile, rectify, rectify_function, release_memory
+from .rectify import (
+    MotionRectification,
+    Rectification,
+    precompile,
+    rectify,
+    rectify_function,
+    rectify_motion,
+    release_memory,
+)
 from .sampling import sample
 
 __version__ = "0.1.0"
@@ -22,6 +30,7 @@ __all__ = [
     "Linkage",
     "Segment",
     "Rectification",
+    "MotionRectification",
     "RectificationError",
     "covariance",
     "deg2rad",
@@ -31,6 +40,7 @@ __all__ = [
     "rad2deg",
     "rectify",
     "rectify_function",
+    "rectify_motion",
     "sample",
     "rectify_frame",
     "forward_frame",

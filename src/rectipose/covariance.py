@@ -36,6 +36,8 @@ __all__ = [
     "normalise",
     "factor",
     "from_residuals",
+    "time_kernel",
+    "TIME_KERNELS",
 ]
 
 
@@ -411,3 +413,69 @@ def from_residuals(
     cov = (1.0 - lam) * sample + lam * np.diag(np.diag(sample))
     cov = 0.5 * (cov + cov.T)
     return (cov, lam) if return_shrinkage else cov
+
+
+#: Kinds of :func:`time_kernel`.
+TIME_KERNELS = ("squared_exponential", "matern52", "matern32")
+
+
+def time_kernel(
+    times: Any, scale: float, *, kind: str = "squared_exponential", nugget: float = 0.0
+) -> np.ndarray:
+    """Correlation of the prediction errors over time: a stationary kernel on time stamps.
+
+    With ``r = |t_i - t_j| / scale``:
+
+    - ``"squared_exponential"``: ``k = exp(-r**2 / 2)`` (infinitely smooth corrections);
+    - ``"matern52"``: ``k = (1 + sqrt(5) r + 5 r**2 / 3) exp(-sqrt(5) r)`` (twice differentiable);
+    - ``"matern32"``: ``k = (1 + sqrt(3) r) exp(-sqrt(3) r)`` (once differentiable).
+
+    ``scale`` is the length scale in the unit of ``times``: frames ``scale``
+    apart have correlation 0.61 (squared exponential), 0.52 (Matérn 5/2) or
+    0.48 (Matérn 3/2). Used as the separable prior of
+    :func:`rectipose.rectify_motion`, ``Sigma = K (x) Sigma_angles``: a
+    correction at a constrained frame spreads to its neighbours in proportion
+    to ``k``. The diagonal is 1 (plus ``nugget``), so ``Sigma_angles`` keeps
+    its meaning as the per-frame covariance.
+
+    Parameters
+    ----------
+    times : array_like, shape (n_frames,)
+        Time stamps (any unit, e.g. normalised time 0..1 or frame numbers); finite.
+    scale : float
+        Length scale, ``> 0``, in the unit of ``times``.
+    kind : {"squared_exponential", "matern52", "matern32"}, default "squared_exponential"
+    nugget : float, default 0
+        Added to the diagonal (independent per-frame noise; ``>= 0``); a small
+        nugget keeps the matrix well conditioned for densely sampled times.
+
+    Returns
+    -------
+    K : ndarray, shape (n_frames, n_frames)
+        Symmetric positive semi-definite.
+
+    Examples
+    --------
+    >>> K = time_kernel([0.0, 1.0, 2.0], scale=1.0)
+    >>> K[0].round(4).tolist()
+    [1.0, 0.6065, 0.1353]
+    """
+    arr = as_real_array(times, "times")
+    if arr.ndim != 1 or arr.size == 0:
+        raise ValueError(f"Expected times with shape (n_frames,), got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        bad = np.flatnonzero(~np.isfinite(arr))
+        raise ValueError(f"Expected finite times, got non-finite values at frames {bad[:10].tolist()}")
+    scale = check_real(scale, "scale", low=0.0, strict_low=True)
+    nugget = check_real(nugget, "nugget", low=0.0)
+    kind = check_name(kind, TIME_KERNELS, "kind")
+    r = np.abs(arr[:, None] - arr[None, :]) / scale
+    if kind == "squared_exponential":
+        k = np.exp(-0.5 * r**2)
+    elif kind == "matern52":
+        s5 = np.sqrt(5.0) * r
+        k = (1.0 + s5 + s5**2 / 3.0) * np.exp(-s5)
+    else:
+        s3 = np.sqrt(3.0) * r
+        k = (1.0 + s3) * np.exp(-s3)
+    return k + nugget * np.eye(arr.size)

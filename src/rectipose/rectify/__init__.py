@@ -38,6 +38,8 @@ from .result import (
 from .state import SolverState
 
 __all__ = [
+    "MotionRectification",
+    "rectify_motion",
     "precompile",
     "release_memory",
     "rectify",
@@ -432,3 +434,6 @@ def rectify_function(
     bounds = _check_limits(limits, problem.dof, None)
     state, at_limit = _solve(problem, method, max_iter, bounds)
     return _result(problem, state, method, None, strict, at_limit=at_limit, bounds=bounds)
+
+
+from .motion import MotionRectification, rectify_motion  # noqa: E402  (uses _solve above)

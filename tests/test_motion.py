@@ -1,0 +1,307 @@
+"""rectify_motion: whole motions rectified with a prior over frames x coordinates.
+
+References we did not write: the closed-form Gaussian conditional (linear constraints), a dense
+solve of the stacked problem by the posture solvers on a stacked function (``rectify_function``
+with the full ``(n_frames dof)^2`` covariance), and scipy's SLSQP on the stacked problem.
+"""
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+import rectipose
+from rectipose import Linkage, Segment
+from rectipose.covariance import time_kernel
+from rectipose.rectify.motion import second_difference
+
+
+def slide_linkage() -> Linkage:
+    """Slides only, no rotations: the end point is linear in the coordinates (checked below)."""
+    return Linkage(
+        [
+            Segment("a", "p1", 1.0, direction=(1, 0, 0), axes=[], slides=["X", "Y"]),
+            Segment("b", "p2", 1.0, direction=(0, 1, 0), axes=[], slides=["Y", [0.0, 0.6, 0.8]]),
+        ],
+        root="p0",
+        dim=3,
+    )
+
+
+def stacked_prior(n_frames, scale, sa, kind="squared_exponential"):
+    k = time_kernel(np.arange(n_frames, dtype=float), scale=scale, kind=kind)
+    return k, np.kron(k, sa)
+
+
+def affine_map(linkage, point, dof):
+    """A, b with forward(theta)[point] == A theta + b, from forward kinematics at 0 and unit steps."""
+    base = linkage.forward(np.zeros(dof))[point]
+    cols = [linkage.forward(np.eye(dof)[k])[point] - base for k in range(dof)]
+    return np.stack(cols, axis=1), base
+
+
+def test_linear_constraint_equals_gaussian_conditional(rng):
+    link = slide_linkage()
+    dof, n_frames = link.dof, 8
+    a1, b = affine_map(link, -1, dof)
+    th = rng.normal(size=(50, dof))
+    assert np.allclose(link.forward(th)[:, -1], th @ a1.T + b)  # linear indeed
+    sa = np.diag([1.0, 2.0, 0.5, 1.5]) + 0.2
+    k, sigma = stacked_prior(n_frames, 2.5, sa)
+    theta = rng.normal(size=(3, n_frames, dof))
+    targets = {1: rng.normal(size=(3, 3)), 6: rng.normal(size=(3, 3))}
+    # stacked A: rows only at the constrained frames
+    a = np.zeros((6, n_frames * dof))
+    a[:3, 1 * dof : 2 * dof] = a1
+    a[3:, 6 * dof : 7 * dof] = a1
+    x = np.concatenate([targets[1] - b, targets[6] - b], axis=1)  # (3, 6)
+    flat = theta.reshape(3, -1)
+    gain = sigma @ a.T @ np.linalg.inv(a @ sigma @ a.T)
+    mean = flat + (x - flat @ a.T) @ gain.T
+    post = sigma - gain @ a @ sigma
+    for method in ("paper", "exact"):
+        res = rectipose.rectify_motion(link, theta, targets, sa, time_cov=k, method=method)
+        assert res.converged.all()
+        np.testing.assert_allclose(res.theta.reshape(3, -1), mean, atol=1e-9)
+        blocks = np.stack([post[t * dof : (t + 1) * dof, t * dof : (t + 1) * dof] for t in range(n_frames)])
+        np.testing.assert_allclose(res.angle_cov, np.broadcast_to(blocks, res.angle_cov.shape), atol=1e-9)
+        # the Mahalanobis distance of the whole motion
+        d = res.theta.reshape(3, -1) - flat
+        np.testing.assert_allclose(
+            res.distance, np.sqrt(np.einsum("ni,ij,nj->n", d, np.linalg.inv(sigma), d))
+        )
+    # whole-motion draws: mean and covariance of the conditional, constraints met exactly (linear)
+    draws = res.sample(4000, seed=1)
+    assert draws.shape == (4000, 3, n_frames, dof)
+    np.testing.assert_allclose(
+        draws[:, :, [1, 6]] @ a1.T + b, np.broadcast_to(res.points[:, [1, 6], -1], (4000, 3, 2, 3)), atol=1e-9
+    )
+    emp = np.cov(draws[:, 0].reshape(4000, -1).T)
+    assert np.max(np.abs(emp - post)) < 0.1 * np.max(np.diag(post))
+    # a full covariance over frames x coordinates gives the same
+    full = rectipose.rectify_motion(link, theta, targets, sigma, method="exact")
+    np.testing.assert_allclose(full.theta.reshape(3, -1), mean, atol=1e-9)
+
+
+def test_diagonal_time_cov_is_frame_by_frame(rng):
+    arm = rectipose.models.seated_reach()
+    n_frames = 7
+    theta = np.deg2rad(rng.normal(20, 10, size=(4, n_frames, arm.dof)))
+    sa = rectipose.covariance.diagonal(rng.uniform(2, 8, arm.dof), degrees=True)
+    pts = arm.forward(theta + 0.05)[..., -1, :]
+    targets = {
+        2: pts[:, 2],
+        5: {"hand": pts[:, 5], "elbow": {"z": pts[:, 5, 2] * 0 + arm.forward(theta[:, 5] + 0.05)[:, 3, 2]}},
+    }
+    for method in ("paper", "exact"):
+        res = rectipose.rectify_motion(arm, theta, targets, sa, time_cov=np.eye(n_frames), method=method)
+        assert res.converged.all()
+        for f, tgt in targets.items():
+            ref = rectipose.rectify(arm, theta[:, f], tgt, sa, method=method, backend="numpy")
+            np.testing.assert_allclose(res.theta[:, f], ref.theta, atol=1e-9)
+        others = [0, 1, 3, 4, 6]
+        np.testing.assert_array_equal(res.theta[:, others], theta[:, others])
+
+
+def stacked_function(linkage, frames, n_frames, point=-1):
+    dof = linkage.dof
+
+    def fun(x):
+        th = x.reshape(x.shape[0], n_frames, dof)[:, frames]
+        return linkage.forward(th)[..., point, :].reshape(x.shape[0], -1)
+
+    def jac(x):
+        n = x.shape[0]
+        th = x.reshape(n, n_frames, dof)[:, frames]
+        out = np.zeros((n, len(frames), linkage.dim, n_frames, dof))
+        j = linkage.jacobian(th)  # (n, |F|, dim, dof)
+        for i, f in enumerate(frames):
+            out[:, i, :, f] = j[:, i]
+        return out.reshape(n, len(frames) * linkage.dim, n_frames * dof)
+
+    return fun, jac
+
+
+@pytest.mark.parametrize("kind", ["squared_exponential", "matern52", "matern32"])
+def test_structured_equals_dense_stacked_solve(rng, kind):
+    arm = rectipose.models.planar_arm([1.0, 0.8, 0.6])
+    n_frames, dof = 6, arm.dof
+    frames = [0, 4, 5]
+    sa = np.array([[1.0, 0.3, 0.0], [0.3, 2.0, 0.2], [0.0, 0.2, 0.5]])
+    k, sigma = stacked_prior(n_frames, 1.5, sa, kind)
+    theta = np.cumsum(rng.normal(0.1, 0.05, size=(5, n_frames, dof)), axis=1) + [0.2, 0.9, 0.6]
+    goal = arm.forward(theta + rng.normal(0, 0.08, size=theta.shape))[..., -1, :]
+    targets = {f: goal[:, f] for f in frames}
+    fun, jac = stacked_function(arm, frames, n_frames)
+    tgt = np.concatenate([goal[:, f] for f in frames], axis=1)
+    for method in ("paper", "exact"):
+        res = rectipose.rectify_motion(arm, theta, targets, sa, time_cov=k, method=method, tol=1e-11)
+        dense = rectipose.rectify_function(
+            fun, theta.reshape(5, -1), tgt, sigma, jac=jac, method=method, tol=1e-11
+        )
+        assert res.converged.all() and dense.converged.all()
+        np.testing.assert_allclose(res.theta.reshape(5, -1), dense.theta, atol=1e-7)
+        if method == "paper":
+            np.testing.assert_array_equal(res.iterations, dense.iterations)  # the same iterates
+
+
+def test_exact_never_worse_than_slsqp(rng):
+    arm = rectipose.models.planar_arm([1.0, 0.8])
+    n_frames, dof = 5, arm.dof
+    frames = [1, 4]
+    sa = np.diag([1.0, 0.5])
+    k, sigma = stacked_prior(n_frames, 2.0, sa, "matern52")
+    inv = np.linalg.inv(sigma)
+    fun, _ = stacked_function(arm, frames, n_frames)
+    for _ in range(6):
+        theta = np.linspace([0.3, 1.0], [0.6, 1.4], n_frames) + rng.normal(0, 0.05, size=(n_frames, dof))
+        goal = arm.forward(theta + rng.normal(0, 0.2, size=theta.shape))[..., -1, :]
+        res = rectipose.rectify_motion(
+            arm, theta, {f: goal[f] for f in frames}, sa, time_cov=k, method="exact"
+        )
+        assert res.converged
+        x0 = theta.ravel()
+        tgt = np.concatenate([goal[f] for f in frames])
+        sol = minimize(
+            lambda x, x0=x0: (x - x0) @ inv @ (x - x0),
+            x0,
+            jac=lambda x, x0=x0: 2 * inv @ (x - x0),
+            constraints=[{"type": "eq", "fun": lambda x, tgt=tgt: fun(x[None])[0] - tgt}],
+            method="SLSQP",
+            options={"ftol": 1e-14, "maxiter": 500},
+        )
+        if np.max(np.abs(fun(sol.x[None])[0] - tgt)) > 1e-6:
+            continue  # SLSQP did not meet the constraint: nothing to compare
+        ours = (res.theta.ravel() - x0) @ inv @ (res.theta.ravel() - x0)
+        assert ours <= sol.fun * (1 + 1e-7) + 1e-12
+        np.testing.assert_allclose(res.distance**2, ours, rtol=1e-9)
+
+
+def test_limits_at_every_frame_exact_matches_slsqp_with_bounds(rng):
+    arm = rectipose.models.planar_arm([1.0, 0.8])
+    n_frames, dof = 8, arm.dof
+    s = np.linspace(0, 1, n_frames)
+    theta = np.stack([0.6 + 0.2 * np.sin(np.pi * s), 0.6 + 0.6 * s], axis=1)  # angle 0 peaks mid-motion
+    goal = arm.forward(np.array([0.72, 1.25]))[-1]  # the end frame misses; correction spreads back
+    k, sigma = stacked_prior(n_frames, 3.0, np.eye(dof))
+    free = rectipose.rectify_motion(arm, theta, {-1: goal}, time_cov=k, method="exact")
+    upper0 = 0.5 * (free.theta[:, 0].max() + theta[:, 0].max())  # binds at propagated frames only
+    assert free.theta[-1, 0] < upper0
+    limits = np.array([[-1.0, upper0], [-3.0, 3.0]])
+    assert np.any(free.theta[:-1, 0] > upper0)
+    res = rectipose.rectify_motion(arm, theta, {-1: goal}, time_cov=k, method="exact", limits=limits)
+    assert res.converged and res.status == "ok"
+    assert np.all(res.theta[:, 0] <= upper0 + 1e-12)
+    assert len(res.solved_frames) > 1 and res.frames == (n_frames - 1,)
+    np.testing.assert_allclose(res.points[-1, -1], goal, atol=1e-9)
+    inv = np.linalg.inv(sigma)
+    x0 = theta.ravel()
+    bounds = [tuple(limits[j]) for _ in range(n_frames) for j in range(dof)]
+    sol = minimize(
+        lambda x: (x - x0) @ inv @ (x - x0),
+        np.clip(x0, *np.array(bounds).T),
+        jac=lambda x: 2 * inv @ (x - x0),
+        bounds=bounds,
+        constraints=[{"type": "eq", "fun": lambda x: arm.forward(x[-dof:])[-1] - goal}],
+        method="SLSQP",
+        options={"ftol": 1e-14, "maxiter": 500},
+    )
+    assert sol.success
+    ours = (res.theta.ravel() - x0) @ inv @ (res.theta.ravel() - x0)
+    assert ours <= sol.fun * (1 + 1e-6) + 1e-10
+    np.testing.assert_allclose(res.theta.ravel(), sol.x, atol=1e-4)
+    # the paper method meets the constraints within the limits too
+    paper = rectipose.rectify_motion(arm, theta, {-1: goal}, time_cov=k, limits=limits)
+    assert paper.converged and np.all(paper.theta[:, 0] <= upper0 + 1e-12)
+
+
+def test_smooth_kernel_keeps_motion_smooth_where_frame_by_frame_jumps():
+    # measure: RMS second difference over frames and angles (second_difference)
+    arm = rectipose.models.seated_reach()
+    n_frames = 40
+    s = np.linspace(0, 1, n_frames)[:, None]
+    start, end = (
+        np.deg2rad(np.array([5, 0, 10, 20, 10, 30, 5.0])),
+        np.deg2rad(np.array([10, 5, 40, 60, 30, 60, 20.0])),
+    )
+    theta = start + (end - start) * (3 * s**2 - 2 * s**3)  # a smooth, curved prediction
+    goal = arm.forward(end + np.deg2rad(6.0))[-1]  # the end misses by a few cm
+    sa = rectipose.covariance.diagonal(np.full(arm.dof, 5.0), degrees=True)
+    k = time_kernel(s[:, 0], scale=0.3)
+    res = rectipose.rectify_motion(arm, theta, {-1: goal}, sa, time_cov=k)
+    assert res.converged
+    per_frame = theta.copy()
+    per_frame[-1] = rectipose.rectify(arm, theta[-1], goal, sa).theta
+    pred = second_difference(theta)
+    assert pred > 0
+    assert res.second_difference <= 2.0 * pred
+    assert second_difference(per_frame) >= 5.0 * pred
+    np.testing.assert_allclose(second_difference(res.theta), res.second_difference)
+
+
+def test_batched_motions_flag_bad_ones(rng):
+    arm = rectipose.models.planar_arm([1.0, 0.8])
+    theta = np.tile(np.linspace([0.2, 0.6], [0.5, 1.2], 10), (4, 1, 1))
+    goal = np.tile(arm.forward(np.array([0.6, 1.3]))[-1], (4, 1))
+    goal[1] = [5.0, 0.0]  # out of reach
+    theta[2, 3, 1] = np.nan  # missing
+    k = time_kernel(np.arange(10.0), scale=3.0)
+    res = rectipose.rectify_motion(arm, theta, {9: goal}, time_cov=k, method="exact")
+    assert res.status.tolist() == ["ok", "out of reach", "missing value", "ok"]
+    assert res.converged.tolist() == [True, False, False, True]
+    np.testing.assert_allclose(res.theta[0], res.theta[3])
+    np.testing.assert_array_equal(res.theta[2], theta[2])
+    assert res.points.shape == (4, 10, 3, 2)
+    with pytest.raises(rectipose.RectificationError, match="motion"):
+        rectipose.rectify_motion(arm, theta, {9: goal}, time_cov=k, strict=True)
+
+
+def test_bad_input_names_it():
+    arm = rectipose.models.planar_arm([1.0, 0.8])
+    theta = np.zeros((5, 2))
+    k = time_kernel(np.arange(5.0), scale=2.0)
+    with pytest.raises(ValueError, match=r"frames \[5, 7\] that do not exist"):
+        rectipose.rectify_motion(arm, theta, {5: [1, 0], 7: [1, 0]}, time_cov=k)
+    with pytest.raises(ValueError, match=r"time_cov with shape \(5, 5\).*\(4, 4\)"):
+        rectipose.rectify_motion(arm, theta, {4: [1, 0]}, time_cov=np.eye(4))
+    bad = np.eye(5)
+    bad[0, 1] = bad[1, 0] = 2.0
+    with pytest.raises(ValueError, match="time_cov to be positive semi-definite"):
+        rectipose.rectify_motion(arm, theta, {4: [1, 0]}, time_cov=bad)
+    with pytest.raises(ValueError, match=r"cov with shape \(10, 10\)"):
+        rectipose.rectify_motion(arm, theta, {4: [1, 0]}, np.eye(3))
+    with pytest.raises(ValueError, match="a prior over time"):
+        rectipose.rectify_motion(arm, theta, {4: [1, 0]})
+    with pytest.raises(ValueError, match=r"targets\[4\]"):
+        rectipose.rectify_motion(arm, theta, {4: [1, 0, 0]}, time_cov=k)
+    with pytest.raises(ValueError, match="integer frame indices"):
+        rectipose.rectify_motion(arm, theta, {"end": [1, 0]}, time_cov=k)
+    with pytest.raises(ValueError, match="frame 4 twice"):
+        rectipose.rectify_motion(arm, theta, {4: [1, 0], -1: [1, 0]}, time_cov=k)
+    with pytest.raises(ValueError, match="empty"):
+        rectipose.rectify_motion(arm, theta, {}, time_cov=k)
+    with pytest.raises(ValueError, match="theta"):
+        rectipose.rectify_motion(arm, np.zeros(2), {0: [1, 0]}, time_cov=k)
+
+
+def test_time_kernel_formulas_and_errors():
+    t = np.array([0.0, 0.5, 2.0])
+    r = np.abs(t[:, None] - t) / 0.7
+    np.testing.assert_allclose(time_kernel(t, 0.7), np.exp(-0.5 * r**2))
+    np.testing.assert_allclose(
+        time_kernel(t, 0.7, kind="matern52"),
+        (1 + np.sqrt(5) * r + 5 * r**2 / 3) * np.exp(-np.sqrt(5) * r),
+    )
+    np.testing.assert_allclose(
+        time_kernel(t, 0.7, kind="matern32"), (1 + np.sqrt(3) * r) * np.exp(-np.sqrt(3) * r)
+    )
+    np.testing.assert_allclose(np.diag(time_kernel(t, 0.7, nugget=0.1)), 1.1)
+    for kind in ("squared_exponential", "matern52", "matern32"):
+        assert np.linalg.eigvalsh(time_kernel(np.linspace(0, 1, 30), 0.2, kind=kind))[0] > -1e-10
+    with pytest.raises(ValueError, match="scale"):
+        time_kernel(t, 0.0)
+    with pytest.raises(ValueError, match="kind"):
+        time_kernel(t, 1.0, kind="gauss")
+    with pytest.raises(ValueError, match="times"):
+        time_kernel(np.zeros((2, 2)), 1.0)
+    with pytest.raises(ValueError, match=r"frames \[1\]"):
+        time_kernel([0.0, np.nan], 1.0)
