@@ -10,6 +10,8 @@ MODULES = [
     "rectipose.covariance",
     "rectipose.models.planar",
     "rectipose.rectify",
+    "rectipose.rectify.motion",
+    "rectipose.tables.motion",
     "rectipose.sampling",
 ]
 

@@ -1,4 +1,4 @@
-"""``rectipose rectify | forward | fit | models``: posture tables from the shell.
+"""``rectipose rectify | rectify-motion | forward | fit | models``: posture tables from the shell.
 
 Tables are CSV or Parquet (by extension; ``-`` is CSV on stdin/stdout), one
 row per posture. Column conventions are documented in each command's
@@ -39,6 +39,23 @@ slides (translational coordinates of a tree model, e.g. a floating pelvis): thei
   columns, --sd and --cov entries are in the model's length unit, never degrees.
 exit status: 0 every row solved, 1 some rows not solved (kept and flagged),
   2 usage error (nothing written). `rectipose models` lists models and their names.
+"""
+
+MOTION_HELP = """\
+columns: a motion id column (--motion-column, default motion), a frame or time column
+  (--time-column: default time if present, else frame; each value once per motion,
+  rows in any order), <angle> per frame (degrees, or radians with --radians),
+  <point>_target_x/_y[/_z] on the constrained frames only (empty cells elsewhere; a
+  frame's constrained coordinates are exactly its non-empty target cells), optional
+  <segment> lengths (the same on every frame of a motion).
+prior: time_kernel(frame/time values, --time-scale, --kernel) (x) the per-frame
+  covariance (--sd / --cov, as for rectify; default SD 1 degree).
+output: every input column unchanged and in order, then <angle>_rectified, <point>_x/_y[/_z],
+  constrained (the frame has a target), and per motion (repeated on its rows): converged,
+  iterations, residual_mm (model unit), mahalanobis (of the whole motion), status ("ok",
+  or why the motion was not solved; also "invalid frames", "lengths differ between frames").
+The table is read whole (a motion cannot be split). Exit status: 0 every motion solved,
+  1 some motions not solved (kept and flagged), 2 usage error (nothing written).
 """
 
 FORWARD_HELP = """\
@@ -173,6 +190,51 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run_rectify)
 
     p = sub.add_parser(
+        "rectify-motion",
+        help="rectify a long table of predicted motions (one row per frame) with a prior over time",
+        description="Rectify every motion of a long table (rows = frames, a motion id column and a "
+        "frame or time column) so its constrained frames meet their targets, the corrections spread "
+        "over the other frames by a time kernel; keeps every input column and row.",
+        epilog=MOTION_HELP,
+        formatter_class=fmt,
+    )
+    _common(p, "rectify")
+    prior = p.add_mutually_exclusive_group()
+    prior.add_argument("--sd", nargs="+", metavar="SD", help="per-frame prediction SDs, degrees (as rectify)")
+    prior.add_argument("--cov", metavar="FILE", help="per-frame prediction covariance, CSV (as rectify)")
+    p.add_argument(
+        "--time-scale",
+        type=_positive_float,
+        required=True,
+        metavar="S",
+        help="length scale of the time kernel, in the unit of the frame/time column",
+    )
+    p.add_argument(
+        "--kernel",
+        choices=("squared_exponential", "matern52", "matern32"),
+        default="squared_exponential",
+        help="time kernel (default squared_exponential)",
+    )
+    p.add_argument(
+        "--motion-column", default="motion", metavar="NAME", help="motion id column (default motion)"
+    )
+    p.add_argument(
+        "--time-column", metavar="NAME", help="frame or time column (default: time if present, else frame)"
+    )
+    p.add_argument("--method", choices=("paper", "exact"), default="paper", help="default: paper")
+    p.add_argument("--max-iter", type=_positive_int, metavar="N", help="iteration limit (default 100)")
+    p.add_argument(
+        "--tol",
+        type=_positive_float,
+        metavar="T",
+        help="tolerance on the miss over all constrained frames, model unit",
+    )
+    p.add_argument(
+        "--limits", action="store_true", help="keep every frame within the model's range of motion"
+    )
+    p.set_defaults(func=run_rectify_motion)
+
+    p = sub.add_parser(
         "forward",
         help="forward kinematics: a table of angles to joint coordinates",
         description="Joint coordinates of every row of a table of angles.",
@@ -280,6 +342,36 @@ def run_rectify(args: argparse.Namespace) -> int:
         replace=args.replace,
         chunksize=args.chunksize,
         progress=_progress(args),
+    )
+    return _finish(args, report)
+
+
+@_guard
+def run_rectify_motion(args: argparse.Namespace) -> int:
+    """Run ``rectipose rectify-motion``."""
+    from ..tables import prior
+    from ..tables.motion import rectify_motion_file
+
+    linkage = _model(args)
+    degrees = not args.radians
+    cov = prior.read_covariance(args.cov, linkage, degrees=degrees) if args.cov else None
+    report = rectify_motion_file(
+        args.input,
+        args.output,
+        linkage,
+        cov,
+        sd=args.sd,
+        lengths=args.lengths,
+        degrees=degrees,
+        method=args.method,
+        max_iter=args.max_iter,
+        tol=args.tol,
+        limits=args.limits,
+        replace=args.replace,
+        time_scale=args.time_scale,
+        kernel=args.kernel,
+        motion=args.motion_column,
+        time=args.time_column,
     )
     return _finish(args, report)
 

@@ -9,12 +9,15 @@ specifications in :mod:`rectipose.tables.prior`.
   DataFrame out (pandas or Dask).
 - :func:`rectify_file`, :func:`forward_file`, :func:`fit_file`: CSV/Parquet file
   in, file out, in chunks of bounded memory; return a :class:`TableReport`.
+- :func:`rectify_motion_frame`, :func:`rectify_motion_file`: long tables of motions
+  (one row per frame), see :mod:`rectipose.tables.motion`.
 """
 
 from __future__ import annotations
 
 from .files import fit_file, forward_file, rectify_file
 from .frame import fit_frame, forward_frame, rectify_frame
+from .motion import rectify_motion_file, rectify_motion_frame
 from .prior import read_covariance
 from .report import TableReport
 
@@ -25,6 +28,8 @@ __all__ = [
     "rectify_file",
     "forward_file",
     "fit_file",
+    "rectify_motion_frame",
+    "rectify_motion_file",
     "read_covariance",
     "TableReport",
 ]
