@@ -238,6 +238,23 @@ def test_smooth_kernel_keeps_motion_smooth_where_frame_by_frame_jumps():
     np.testing.assert_allclose(second_difference(res.theta), res.second_difference)
 
 
+@pytest.mark.parametrize("method", ["paper", "exact"])
+def test_one_frame_shortcut_equals_general_reduced_solver(rng, method):
+    arm = rectipose.models.seated_reach()
+    theta = np.deg2rad(rng.normal(20, 10, size=(6, 15, arm.dof)))
+    theta[2, 4, 0] = np.nan
+    goal = arm.forward(theta[:, -1] + 0.1)[:, -1]
+    goal[3] = [3000.0, 0.0, 0.0]
+    sa = rectipose.covariance.diagonal(rng.uniform(1, 3, arm.dof), degrees=True)
+    k = time_kernel(np.arange(15.0), scale=4.0, kind="matern32")
+    fast = rectipose.rectify_motion(arm, theta, {14: goal}, sa, time_cov=k, method=method)
+    ref = rectipose.rectify_motion(arm, theta, {14: goal}, sa, time_cov=k, method=method, backend="numpy")
+    assert fast.status.tolist() == ref.status.tolist()
+    assert fast.status[2] == "missing value" and fast.status[3] == "out of reach"
+    np.testing.assert_allclose(fast.theta, ref.theta, atol=1e-7)
+    np.testing.assert_allclose(fast.distance, ref.distance, rtol=1e-6)
+
+
 def test_batched_motions_flag_bad_ones(rng):
     arm = rectipose.models.planar_arm([1.0, 0.8])
     theta = np.tile(np.linspace([0.2, 0.6], [0.5, 1.2], 10), (4, 1, 1))
@@ -281,6 +298,8 @@ def test_bad_input_names_it():
         rectipose.rectify_motion(arm, theta, {}, time_cov=k)
     with pytest.raises(ValueError, match="theta"):
         rectipose.rectify_motion(arm, np.zeros(2), {0: [1, 0]}, time_cov=k)
+    with pytest.raises(ValueError, match="backend"):
+        rectipose.rectify_motion(arm, theta, {4: [1, 0]}, time_cov=k, backend="gpu")
 
 
 def test_time_kernel_formulas_and_errors():

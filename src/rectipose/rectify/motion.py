@@ -53,7 +53,7 @@ from ..covariance import check_covariance, factor
 from ..kinematics import chain, point_jacobians_of
 from ..linkage import Linkage
 from .problem import Problem, linkage_problem, unit_covariance
-from .result import OK
+from .result import MISSING, OK
 
 #: Slack on the limits when checking propagated frames, radians.
 LIMIT_SLACK = 1e-9
@@ -271,7 +271,8 @@ class MotionRectification:
         closest approach at the constrained frames, propagated to the others;
         the prediction for missing values).
     points : ndarray, shape (..., n_frames, n_points, dim)
-        Forward kinematics of ``theta``.
+        Forward kinematics of ``theta`` (computed on first access: the
+        kinematics of every frame can cost more than the solve).
     converged : ndarray of bool, shape (...)
         Every constraint of the motion met (and for ``"exact"`` the optimality conditions).
     iterations : ndarray of int, shape (...)
@@ -294,7 +295,6 @@ class MotionRectification:
     """
 
     theta: np.ndarray
-    points: np.ndarray
     converged: np.ndarray
     iterations: np.ndarray
     residual: np.ndarray
@@ -310,6 +310,17 @@ class MotionRectification:
     @property
     def _batch(self) -> tuple[int, ...]:
         return self.converged.shape
+
+    @cached_property
+    def points(self) -> np.ndarray:
+        """Every point at every frame, shape (..., n_frames, n_points, dim), linkage units."""
+        prior: MotionPrior = self._extra["prior"]
+        problem: Problem = self._extra["problem"]
+        theta = self.theta.reshape(-1, prior.n_frames, prior.dof)
+        pts = points_of(self._extra["linkage"], theta, self._extra["lengths"])
+        if problem.invalid_length is not None:
+            pts[problem.invalid_length] = np.nan  # a negative length: no posture (as Linkage.forward)
+        return pts.reshape(self._batch + pts.shape[1:])
 
     @property
     def n_failed(self) -> int:
@@ -469,8 +480,15 @@ def build(
     point: str | None,
     lengths: Any,
     tol: float | None,
-) -> tuple[np.ndarray, dict[int, Problem], MotionPrior, np.ndarray, tuple[int, ...], np.ndarray]:
-    """Validate a motion problem: predictions (N, n_frames, dof), per-frame problems, prior, lengths."""
+) -> tuple[
+    np.ndarray, dict[int, Problem], dict[int, Any], MotionPrior, np.ndarray, tuple[int, ...], np.ndarray
+]:
+    """Validate a motion problem.
+
+    Returns the predictions (N, n_frames, dof), the per-frame problems and targets (flattened
+    over the motions), the prior, the lengths (N, n_segments), the batch shape and the
+    constrained frames.
+    """
     if not isinstance(linkage, Linkage):
         raise ValueError(f"Expected a Linkage as linkage, got {type(linkage).__name__}")
     arr = check_array(theta, "theta", last=linkage.dof, ndim_min=2)
@@ -500,13 +518,14 @@ def build(
         np.broadcast_to(arr, batch + (n_frames, linkage.dof)).reshape(n, n_frames, linkage.dof)
     )
     lens = np.broadcast_to(lens, batch + (linkage.n_segments,)).reshape(n, linkage.n_segments)
-    problems = {}
+    problems, flat = {}, {}
     for f, tgt in frame_targets.items():
+        flat[f] = _broadcast_target(tgt, n, batch)
         try:
             problems[f], _, _ = linkage_problem(
                 linkage,
                 theta0[:, f],
-                _broadcast_target(tgt, n, batch),
+                flat[f],
                 None,
                 point=point,
                 lengths=lens,
@@ -514,7 +533,7 @@ def build(
             )
         except ValueError as err:
             raise ValueError(f"targets[{f}]: {err}") from None
-    return theta0, problems, prior, lens, batch, np.array(sorted(frame_targets), dtype=int)
+    return theta0, problems, flat, prior, lens, batch, np.array(sorted(frame_targets), dtype=int)
 
 
 def _broadcast_target(target: Any, n: int, batch: tuple[int, ...]) -> Any:
@@ -549,6 +568,26 @@ def frames_outside(theta: np.ndarray, lower: np.ndarray, upper: np.ndarray, vali
     return np.flatnonzero(bad.any(axis=(0, 2)))
 
 
+def _one_frame(linkage, theta0, flat, prior, frames, point, lens, method, max_iter, tol, backend):
+    """The reduced problem of a single constrained frame ``f`` as a posture problem, by ``rectify``."""
+    from . import rectify
+    from .state import SolverState
+
+    f = int(frames[0])
+    n, _, dof = theta0.shape
+    res = rectify(
+        linkage, theta0[:, f], flat[f], prior.time[f, f] * prior.angles, point=point, lengths=lens,
+        method=method, max_iter=max_iter, tol=tol, backend=backend,
+    )  # fmt: skip
+    return SolverState(
+        theta=np.array(res.theta, dtype=float).reshape(n, dof),
+        iterations=np.array(res.iterations).reshape(n),
+        converged=np.array(res.converged).reshape(n),
+        status=np.array(res.status, dtype=object).reshape(n),
+        active=np.zeros(n, dtype=bool),
+    )
+
+
 def rectify_motion(
     linkage: Linkage,
     theta: Any,
@@ -563,6 +602,7 @@ def rectify_motion(
     tol: float | None = None,
     strict: bool = False,
     limits: Any = None,
+    backend: str = "auto",
 ) -> MotionRectification:
     """Rectify whole motions: constraints at some frames, the corrections spread over time.
 
@@ -608,6 +648,12 @@ def rectify_motion(
         Joint limits at every frame (``True``: the linkage's). Frames that the
         propagated correction would carry past a limit join the solved frames
         (an outer active set; see :mod:`rectipose.rectify.motion`).
+    backend : {"auto", "numpy", "numba"}, default "auto"
+        With one constrained frame, a separable prior and no limits the reduced
+        problem is a posture problem with covariance ``time_cov[f, f] * cov``:
+        it is solved by :func:`rectipose.rectify` with this backend (the
+        compiled kernels with ``"auto"``). ``"numpy"`` forces the general
+        reduced solver (the same numbers to the solvers' tolerance).
 
     Returns
     -------
@@ -641,8 +687,10 @@ def rectify_motion(
     max_iter = _check_options(method, max_iter, strict)
     if not isinstance(linkage, Linkage):
         raise ValueError(f"Expected a Linkage as linkage, got {type(linkage).__name__}")
+    if backend not in ("auto", "numpy", "numba"):
+        raise ValueError(f"Expected backend in ('auto', 'numpy', 'numba'), got {backend!r}")
     bounds = _check_limits(limits, linkage.dof, linkage.limits)
-    theta0, problems, prior, lens, batch, constrained = build(
+    theta0, problems, flat, prior, lens, batch, constrained = build(
         linkage, theta, targets, cov, time_cov, point, lengths, tol
     )
     n, n_frames, dof = theta0.shape
@@ -653,7 +701,14 @@ def rectify_motion(
     while True:
         problem = stacked_problem(problems, theta0, frames, prior, valid, batch)
         sb = None if bounds is None else (np.tile(bounds[0], frames.size), np.tile(bounds[1], frames.size))
-        state, at_limit = _solve(problem, method, max_iter, sb)
+        if bounds is None and frames.size == 1 and prior.full is None and backend != "numpy":
+            state, at_limit = (
+                _one_frame(linkage, theta0, flat, prior, frames, point, lens, method, max_iter, tol, backend),
+                None,
+            )
+            state.status[~valid], state.converged[~valid] = MISSING, False
+        else:
+            state, at_limit = _solve(problem, method, max_iter, sb)
         delta = np.where(valid[:, None], state.theta - problem.theta0, 0.0)
         out = theta0 + propagate(prior, frames, delta)
         if bounds is None:
@@ -675,12 +730,8 @@ def rectify_motion(
     white = np.linalg.pinv(problem.factor)
     distance = np.linalg.norm(delta @ white.T, axis=1) / np.sqrt(problem.cov_scale)
     distance[~valid] = np.nan
-    pts = points_of(linkage, out, lens)
-    if problem.invalid_length is not None:
-        pts[problem.invalid_length] = np.nan
     res = MotionRectification(
         theta=out.reshape(batch + (n_frames, dof)),
-        points=pts.reshape(batch + pts.shape[1:]),
         converged=state.converged.reshape(batch),
         iterations=state.iterations.reshape(batch),
         residual=residual.reshape(batch),
@@ -695,6 +746,7 @@ def rectify_motion(
             "problem": problem,
             "prior": prior,
             "linkage": linkage,
+            "lengths": lens,
             "point_jacobians": point_jacobians_of(linkage, np.repeat(lens, n_frames, axis=0)),
         },
     )
