@@ -144,6 +144,61 @@ def test_structured_equals_dense_stacked_solve(rng, kind):
             np.testing.assert_array_equal(res.iterations, dense.iterations)  # the same iterates
 
 
+@pytest.mark.parametrize("method", ["paper", "exact"])
+def test_tree_with_slides_structured_equals_dense(rng, method):
+    """The whole body (a tree, a floating pelvis: slides in mm): hand and heels at two frames."""
+    body = rectipose.models.whole_body()
+    n_frames, dof, frames = 5, body.dof, [1, 4]
+    sd = np.where(body.is_slide, 10.0, np.deg2rad(3.0))
+    sa = np.diag(sd**2)
+    k, sigma = stacked_prior(n_frames, 2.0, sa, "matern52")
+    theta = rng.normal(0, 1, size=(2, n_frames, dof)) * sd * 3
+    points = ["right_hand", "right_heel", "left_heel"]
+    goal = body.forward(theta + rng.normal(0, 1, size=theta.shape) * sd)
+    targets = {f: {p: goal[:, f, body.point_index(p)] for p in points} for f in frames}
+    res = rectipose.rectify_motion(body, theta, targets, sa, time_cov=k, method=method, tol=1e-9)
+    dof_idx = [body.point_index(p) for p in points]
+
+    def fun(x):
+        th = x.reshape(x.shape[0], n_frames, dof)[:, frames]
+        return body.forward(th)[..., dof_idx, :].reshape(x.shape[0], -1)
+
+    def jac(x):
+        n = x.shape[0]
+        th = x.reshape(n, n_frames, dof)[:, frames]
+        out = np.zeros((n, len(frames), len(points), 3, n_frames, dof))
+        for j, p in enumerate(points):
+            jj = body.jacobian(th, p)
+            for i, f in enumerate(frames):
+                out[:, i, j, :, f] = jj[:, i]
+        return out.reshape(n, -1, n_frames * dof)
+
+    if method == "paper":  # the same iteration on the dense stacked problem
+        tgt = np.concatenate(
+            [np.concatenate([targets[f][p] for p in points], axis=1) for f in frames], axis=1
+        )
+        dense = rectipose.rectify_function(
+            fun, theta.reshape(2, -1), tgt, sigma, jac=jac, method=method, tol=1e-9
+        )
+        assert res.converged.all() and dense.converged.all()
+        scale = np.where(body.is_slide, 1e-6, 1e-8)  # mm, radians
+        assert np.all(np.abs(res.theta - dense.theta.reshape(res.theta.shape)) <= scale)
+    else:  # the KKT conditions of the whole stacked problem (the dense solve's FD Hessian: too slow)
+        assert res.converged.all()
+        x = res.theta.reshape(2, -1)
+        grad = (x - theta.reshape(2, -1)) @ np.linalg.inv(sigma)  # (the cost's gradient / 2)
+        a = jac(x)
+        lam = (
+            np.linalg.lstsq(a[0].T, -grad[0], rcond=None)[0],
+            np.linalg.lstsq(a[1].T, -grad[1], rcond=None)[0],
+        )
+        for i in range(2):
+            assert np.linalg.norm(grad[i] + a[i].T @ lam[i]) <= 1e-7 * np.linalg.norm(grad[i])
+    np.testing.assert_allclose(
+        res.points[:, frames][:, :, dof_idx], goal[:, frames][:, :, dof_idx], atol=1e-6
+    )
+
+
 def test_exact_never_worse_than_slsqp(rng):
     arm = rectipose.models.planar_arm([1.0, 0.8])
     n_frames, dof = 5, arm.dof

@@ -21,6 +21,7 @@ from .rectify import (
     rectify_function,
     rectify_motion,
     release_memory,
+    second_difference,
 )
 from .sampling import sample
 
@@ -41,6 +42,7 @@ __all__ = [
     "rectify",
     "rectify_function",
     "rectify_motion",
+    "second_difference",
     "sample",
     "rectify_frame",
     "forward_frame",

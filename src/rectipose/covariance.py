@@ -37,7 +37,6 @@ __all__ = [
     "factor",
     "from_residuals",
     "time_kernel",
-    "TIME_KERNELS",
 ]
 
 

@@ -40,6 +40,7 @@ from .state import SolverState
 __all__ = [
     "MotionRectification",
     "rectify_motion",
+    "second_difference",
     "precompile",
     "release_memory",
     "rectify",
@@ -436,4 +437,4 @@ def rectify_function(
     return _result(problem, state, method, None, strict, at_limit=at_limit, bounds=bounds)
 
 
-from .motion import MotionRectification, rectify_motion  # noqa: E402  (uses _solve above)
+from .motion import MotionRectification, rectify_motion, second_difference  # noqa: E402  (uses _solve above)

@@ -13,11 +13,15 @@ constrained frames: for any ``theta_F`` the best other frames ``U`` are the
 Gaussian conditional mean ``theta_U = theta~_U + Sigma_UF Sigma_FF^-1
 (theta_F - theta~_F)``, and the remaining cost is ``(theta_F - theta~_F)^T
 Sigma_FF^-1 (theta_F - theta~_F)``. So the constrained frames are solved as
-one :class:`~.problem.Problem` of ``|F| * dof`` coordinates with covariance
-``Sigma_FF`` by the posture solvers themselves (paper, exact, limits,
-closest approach), and the correction is then propagated to all frames by
-``Sigma_{:,F} Sigma_FF^+``. The cost grows with the number of constrained
-frames (``(|F| dof)^3``), not with ``(n_frames dof)^3``.
+one posture problem of ``|F| * dof`` coordinates with covariance ``Sigma_FF``
+(block-diagonal constraint Jacobian) by the posture solvers themselves
+(paper, exact, limits, closest approach, statuses), and the correction is
+then propagated to all frames by ``Sigma_{:,F} Sigma_FF^+``. The cost grows
+with the number of constrained frames (``(|F| dof)^3``), not with
+``(n_frames dof)^3``. With one constrained frame, a separable prior and no
+limits, the reduced problem is a posture problem with covariance
+``K_ff Sigma_angles``, solved by :func:`rectipose.rectify` itself (the
+compiled kernels where available).
 
 The paper's iteration on the stacked problem has the same structure: its
 update ``Sigma J^T (J Sigma J^T)^-1 (x_e - f)`` has ``J`` non-zero only at
@@ -32,10 +36,12 @@ batch leaves a limit; repeat until no propagated frame does. A frame in
 ``S`` without constraints is a free variable of the reduced problem held by
 its limits only. With the exact method the result is then a KKT point of the
 whole stacked problem within all limits (bounds inactive at the frames
-outside ``S``, which are the conditional mean given ``S``). With the paper
-method it is the paper iteration with clamping (see :mod:`.limits`) on the
-frames of ``S``. The set is shared by the motions of a batch (a frame added
-for one motion is a free variable for all: the same optimum, more work).
+outside ``S``, which are the conditional mean given ``S``; "within" up to
+``LIMIT_SLACK``, 1e-9). With the paper method it is the paper iteration
+with clamping (as ``rectify(..., limits=...)``) on the frames of ``S``. The
+set only grows, and is shared by the motions of a batch (a frame added for
+one motion is a free variable for all: the same optimum, more work); in the
+worst case it holds every frame, the dense problem.
 """
 
 from __future__ import annotations
@@ -53,7 +59,7 @@ from ..covariance import check_covariance, factor
 from ..kinematics import chain, point_jacobians_of
 from ..linkage import Linkage
 from .problem import Problem, linkage_problem, unit_covariance
-from .result import MISSING, OK
+from .result import INVALID_LENGTH, MISSING, OK
 
 #: Slack on the limits when checking propagated frames, radians.
 LIMIT_SLACK = 1e-9
@@ -706,7 +712,8 @@ def rectify_motion(
                 _one_frame(linkage, theta0, flat, prior, frames, point, lens, method, max_iter, tol, backend),
                 None,
             )
-            state.status[~valid], state.converged[~valid] = MISSING, False
+            unsolved = ~valid & (state.status != INVALID_LENGTH)  # NaN at another frame
+            state.status[unsolved], state.converged[unsolved] = MISSING, False
         else:
             state, at_limit = _solve(problem, method, max_iter, sb)
         delta = np.where(valid[:, None], state.theta - problem.theta0, 0.0)
