@@ -21,10 +21,14 @@ Measured, with the public API only (a warm-up call first; medians of repeats):
 - frame-by-frame ``rectify`` of the constrained frames only (the others left as predicted:
   not the same answer, the speed of the per-posture problem itself).
 
-``--quick``: fewer motions, no dense exact solve of the whole body (its KKT system has
-4,300 unknowns per motion). ``--json PATH`` writes everything.
+The dense solves are slow (that is the point): on 2 shared cores the seated reach's dense
+exact solve takes about 7 s per motion and the whole body's dense paper iteration about
+3 minutes for one motion (a 4,300 x 4,300 covariance); the whole body's dense exact solve
+(a KKT system of 4,300 unknowns per motion and iteration) runs only with
+``--dense-whole-body-exact``. ``--quick``: fewer motions and repeats. ``--json PATH``
+writes everything.
 
-    python benchmarks/bench_motion.py [--quick] [--json results.json]
+    python benchmarks/bench_motion.py [--quick] [--json results.json] [--dense-whole-body-exact]
 """
 
 from __future__ import annotations
@@ -134,16 +138,22 @@ def bench_case(name, case, frames, n_struct, n_dense, dense_exact, repeats):
     out: dict = {"model": name, "frames": frames, "n_frames": N_FRAMES, "dof": link.dof}
     res = {}
     for method in ("paper", "exact"):
-        t, r = timed(
-            lambda m=method: rectipose.rectify_motion(link, pred, targets, sa, time_cov=k, method=m), repeats
-        )
-        res[method] = r
-        out[f"structured_{method}"] = {
-            "motions": n_struct,
-            "seconds": t,
-            "motions_per_s": n_struct / t,
-            "solved": int(r.converged.sum()),
-        }
+
+        def run(m=method, points=False):
+            r = rectipose.rectify_motion(link, pred, targets, sa, time_cov=k, method=m)
+            if points:
+                r.points  # noqa: B018  (the forward kinematics of every frame, computed on access)
+            return r
+
+        for suffix, points in (("", False), ("_with_points", True)):
+            t, r = timed(lambda run=run, points=points: run(points=points), repeats)
+            res[method] = r
+            out[f"structured_{method}{suffix}"] = {
+                "motions": n_struct,
+                "seconds": t,
+                "motions_per_s": n_struct / t,
+                "solved": int(r.converged.sum()),
+            }
     # frame by frame: the constrained frames only, one batch of n * |F| postures
     th = pred[:, frames]
     tg = {p: np.stack([targets[f][p] for f in frames], axis=1) for p in targets[frames[0]]}
@@ -186,16 +196,17 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--json", metavar="PATH")
+    parser.add_argument("--dense-whole-body-exact", action="store_true", help="also the slowest dense solve")
     args = parser.parse_args()
     quick = args.quick
     repeats = 3 if quick else 5
     rows = []
     for name, case, n_struct, n_dense in (
-        ("seated_reach", seated_case, 200 if quick else 2000, 4 if quick else 20),
-        ("whole_body", whole_body_case, 20 if quick else 200, 1 if quick else 2),
+        ("seated_reach", seated_case, 200 if quick else 2000, 2 if quick else 10),
+        ("whole_body", whole_body_case, 20 if quick else 200, 1),
     ):
         for frames in ([N_FRAMES - 1], [0, N_FRAMES - 1]):
-            dense_exact = name == "seated_reach" or not quick
+            dense_exact = name == "seated_reach" or args.dense_whole_body_exact
             row = bench_case(name, case, frames, n_struct, n_dense, dense_exact, repeats)
             rows.append(row)
             print(f"{name}, constrained frames {frames}:")
@@ -208,7 +219,8 @@ def main() -> None:
                         else ""
                     )
                     print(
-                        f"  {key:24s} {val['motions_per_s']:12.1f} motions/s  "
+                        f"  {key:28s} {val['motions_per_s']:12.3g} motions/s, "
+                        f"{val['seconds'] / val['motions']:9.3g} s/motion "
                         f"({val['motions']} motions, {val['solved']} solved{extra})"
                     )
     if args.json:
@@ -220,6 +232,8 @@ def main() -> None:
             "numpy": np.__version__,
             "rectipose": rectipose.__version__,
             "quick": quick,
+            "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS"),
+            "load_average_at_end": os.getloadavg(),
             "n_frames": N_FRAMES,
             "kernel": f"squared_exponential, scale {SCALE} (normalised time), nugget {NUGGET}",
         }

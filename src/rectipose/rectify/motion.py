@@ -132,15 +132,11 @@ def check_prior(cov: Any, time_cov: Any, n_frames: int, dof: int) -> MotionPrior
                 f"{arr.shape} for {n_frames} frames of {dof} coordinates"
             )
         return MotionPrior(n_frames, dof, full=arr)
-    tc = (
-        np.asarray(time_cov)
-        if not isinstance(time_cov, (list, tuple))
-        else np.asarray(time_cov, dtype=object)
-    )
-    shape = np.shape(tc)
-    if shape != (n_frames, n_frames):
-        raise ValueError(f"Expected time_cov with shape ({n_frames}, {n_frames}) (n_frames), got {shape}")
-    time = check_covariance(time_cov, n_frames, "time_cov")
+    time = check_covariance(time_cov, None, "time_cov")
+    if time.shape != (n_frames, n_frames):
+        raise ValueError(
+            f"Expected time_cov with shape ({n_frames}, {n_frames}) (n_frames), got {time.shape}"
+        )
     angles = np.eye(dof) if cov is None else check_covariance(cov, None, "cov")
     if angles.shape != (dof, dof):
         raise ValueError(
