@@ -78,10 +78,19 @@ for k, color in zip([3, 5, 6], ["C0", "C1", "C2"]):
     ax1.plot(t, np.rad2deg(motion.theta[:, k]), color=color, lw=2, label=name)
 elbow = reach.angle_names.index("elbow_flexion")
 band = np.rad2deg(2 * sd_post[:, elbow])
-ax1.fill_between(t, np.rad2deg(motion.theta[:, elbow]) - band, np.rad2deg(motion.theta[:, elbow]) + band,
-                 color="C2", alpha=0.15, lw=0)
-ax1.set(xlabel="normalised time", ylabel="angle (degrees)",
-        title="angles: predicted (thin), last frame only (dashed), motion (thick)")
+ax1.fill_between(
+    t,
+    np.rad2deg(motion.theta[:, elbow]) - band,
+    np.rad2deg(motion.theta[:, elbow]) + band,
+    color="C2",
+    alpha=0.15,
+    lw=0,
+)
+ax1.set(
+    xlabel="normalised time",
+    ylabel="angle (degrees)",
+    title="angles: predicted (thin), last frame only (dashed), motion (thick)",
+)
 ax1.legend(fontsize=8, loc="upper left")
 fig.tight_layout()
 plt.show()
