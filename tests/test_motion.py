@@ -144,6 +144,32 @@ def test_structured_equals_dense_stacked_solve(rng, kind):
             np.testing.assert_array_equal(res.iterations, dense.iterations)  # the same iterates
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_full_covariance_random_cases_equal_dense(seed):
+    """Any covariance over frames x coordinates (not separable); random frames, sizes, targets."""
+    rng = np.random.default_rng(seed)
+    arm = rectipose.models.planar_arm(rng.uniform(0.5, 1.0, size=int(rng.integers(2, 4))))
+    dof, n_frames = arm.dof, int(rng.integers(3, 7))
+    frames = sorted(rng.choice(n_frames, size=int(rng.integers(1, 3)), replace=False).tolist())
+    k = time_kernel(np.arange(n_frames, dtype=float), scale=float(rng.uniform(0.5, 3.0)))
+    a = rng.normal(size=(n_frames * dof, n_frames * dof))
+    sigma = 0.02 * np.kron(k, np.eye(dof)) + 0.002 * a @ a.T / a.shape[0]  # PSD, not a Kronecker product
+    theta = rng.uniform(0.3, 1.2, size=(3, n_frames, dof))
+    goal = arm.forward(theta + rng.normal(0, 0.1, size=theta.shape))[..., -1, :]
+    fun, jac = stacked_function(arm, frames, n_frames)
+    tgt = np.concatenate([goal[:, f] for f in frames], axis=1)
+    for method in ("paper", "exact"):
+        res = rectipose.rectify_motion(
+            arm, theta, {f: goal[:, f] for f in frames}, sigma, method=method, tol=1e-11
+        )
+        dense = rectipose.rectify_function(
+            fun, theta.reshape(3, -1), tgt, sigma, jac=jac, method=method, tol=1e-11
+        )
+        both = res.converged & dense.converged
+        assert both.sum() >= 2
+        np.testing.assert_allclose(res.theta.reshape(3, -1)[both], dense.theta[both], atol=1e-7)
+
+
 @pytest.mark.parametrize("method", ["paper", "exact"])
 def test_tree_with_slides_structured_equals_dense(rng, method):
     """The whole body (a tree, a floating pelvis: slides in mm): hand and heels at two frames."""

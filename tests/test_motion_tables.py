@@ -108,6 +108,16 @@ def test_cli_rectify_motion(tmp_path):
     assert run.returncode == 1, run.stderr
     assert "1 failed (out of reach: 1)" in run.stderr
     assert len(pd.read_csv(tmp_path / "o.csv")) == len(df)
+    # a non-numeric cell: a one-line warning naming it, the motion flagged, exit 1
+    bad = df.astype({REACH.angle_names[0]: object})
+    bad.loc[bad.index[bad["motion"] == "M0"][0], REACH.angle_names[0]] = "1,5"
+    bad.to_csv(src, index=False)
+    run = cli("rectify-motion", src, "-o", tmp_path / "b.csv", "--model", "seated-reach", "--time-scale", "3")
+    assert run.returncode == 1, run.stderr
+    assert f"warning: non-numeric value '1,5' in column '{REACH.angle_names[0]}'" in run.stderr
+    out = pd.read_csv(tmp_path / "b.csv")
+    assert set(out.loc[out["motion"] == "M0", "status"]) == {"non-numeric value"}
+    assert set(out.loc[out["motion"] == "M1", "status"]) == {"ok"}
 
 
 @pytest.mark.parametrize(

@@ -200,8 +200,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     _common(p, "rectify")
     prior = p.add_mutually_exclusive_group()
-    prior.add_argument("--sd", nargs="+", metavar="SD", help="per-frame prediction SDs, degrees (as rectify)")
-    prior.add_argument("--cov", metavar="FILE", help="per-frame prediction covariance, CSV (as rectify)")
+    prior.add_argument(
+        "--sd",
+        nargs="+",
+        metavar="SD",
+        help="per-frame prediction SDs, degrees, as for rectify; default 1 for every angle",
+    )
+    prior.add_argument(
+        "--cov",
+        metavar="FILE",
+        help="per-frame prediction covariance, CSV as for rectify (default: the --sd default)",
+    )
     p.add_argument(
         "--time-scale",
         type=_positive_float,
@@ -227,7 +236,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--tol",
         type=_positive_float,
         metavar="T",
-        help="tolerance on the miss over all constrained frames, model unit",
+        help="tolerance on the miss over all constrained frames, model unit "
+        "(default 1e-10 of the motion's total segment length)",
     )
     p.add_argument(
         "--limits", action="store_true", help="keep every frame within the model's range of motion"
