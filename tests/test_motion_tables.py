@@ -65,7 +65,10 @@ def test_frame_matches_rectify_motion_in_input_order():
 
 
 def test_bad_motions_are_flagged_and_others_solved():
-    df = reach_motions(n_motions=5)
+    df = reach_motions(n_motions=7)
+    df["forearm"] = REACH.lengths[REACH.segment_names.index("forearm")]
+    df.loc[df["motion"] == "M5", "forearm"] = -1.0  # a negative length
+    df.loc[df.index[df["motion"] == "M6"][0], "forearm"] = 250.0  # lengths differ between frames
     a0 = REACH.angle_names[0]
     df[a0] = df[a0].astype(object)
     df.loc[df.index[df["motion"] == "M1"][0], a0] = "abc"  # non-numeric
@@ -81,8 +84,10 @@ def test_bad_motions_are_flagged_and_others_solved():
         "M2": "invalid frames",
         "M3": "missing value",
         "M4": "ok",
+        "M5": "invalid length",
+        "M6": "lengths differ between frames",
     }
-    bad = out["motion"].isin(["M1", "M2", "M3"])
+    bad = out["motion"].isin(["M1", "M2", "M3", "M5", "M6"])
     rect = out.loc[bad, f"{a0}_rectified"].to_numpy(float)
     given = pd.to_numeric(out.loc[bad, a0], errors="coerce").to_numpy(float)
     np.testing.assert_array_equal(rect, given)  # the prediction, as given

@@ -34,7 +34,7 @@ import numpy as np
 from .._validation import check_bool, check_int, check_name, check_real
 from ..covariance import TIME_KERNELS, time_kernel
 from ..linkage import Linkage
-from ..rectify.result import MISSING
+from ..rectify.result import INVALID_LENGTH, MISSING
 from . import columns as C
 from .cells import NON_NUMERIC, numeric_block
 from .plans import _check_fixed_lengths, _coordinates_what, _Plan, _to_degrees, _to_radians
@@ -232,7 +232,7 @@ class MotionPlan(_Plan):
                 max_iter=self.max_iter, tol=self.tol, **options,
             )  # fmt: skip
             rect = _to_degrees(L, res.theta) if self.degrees else res.theta
-            solved = res.status != MISSING
+            solved = ~np.isin(res.status, [MISSING, INVALID_LENGTH])  # else the prediction as given
             out_theta[orders[solved]] = rect[solved]
             points[orders] = res.points
             converged[ms], iterations[ms] = res.converged, res.iterations
