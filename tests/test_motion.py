@@ -290,6 +290,8 @@ def test_limits_at_every_frame_exact_matches_slsqp_with_bounds(rng):
     ours = (res.theta.ravel() - x0) @ inv @ (res.theta.ravel() - x0)
     assert ours <= sol.fun * (1 + 1e-6) + 1e-10
     np.testing.assert_allclose(res.theta.ravel(), sol.x, atol=1e-4)
+    assert not res.rectified_outside_limits.any() and not res.outside_limits.any()
+    assert free.rectified_outside_limits is None  # a planar arm without limits of its own
     # the paper method meets the constraints within the limits too
     paper = rectipose.rectify_motion(arm, theta, {-1: goal}, time_cov=k, limits=limits)
     assert paper.converged and np.all(paper.theta[:, 0] <= upper0 + 1e-12)
@@ -310,6 +312,7 @@ def test_smooth_kernel_keeps_motion_smooth_where_frame_by_frame_jumps():
     k = time_kernel(s[:, 0], scale=0.3)
     res = rectipose.rectify_motion(arm, theta, {-1: goal}, sa, time_cov=k)
     assert res.converged
+    assert res.outside_limits.shape == (n_frames,) and not res.outside_limits.any()  # the model's own
     per_frame = theta.copy()
     per_frame[-1] = rectipose.rectify(arm, theta[-1], goal, sa).theta
     pred = second_difference(theta)

@@ -44,10 +44,12 @@ def reach_motions(n_motions=3, n_frames=12, seed=0, time=False):
 
 def test_frame_matches_rectify_motion_in_input_order():
     df = reach_motions(time=True)
+    df.loc[(df["motion"] == "M0") & np.isclose(df["time"], 6 / 11), "elbow_flexion"] = 179.0  # outside
     out = rectify_motion_frame(df, REACH, sd=2.0, time_scale=0.3, kernel="matern52", method="exact")
     assert list(out.columns[: len(df.columns)]) == list(df.columns)
     pd.testing.assert_frame_equal(out[df.columns], df)
     assert (out["status"] == "ok").all()
+    assert out["outside_limits"].sum() == 1 and out["rectified_outside_limits"].sum() == 1
     for _, part in out.groupby("motion"):
         part = part.sort_values("time")
         theta = np.deg2rad(part[list(REACH.angle_names)].to_numpy())
@@ -62,6 +64,8 @@ def test_frame_matches_rectify_motion_in_input_order():
         )
         assert part["constrained"].tolist() == [True] + [False] * (len(part) - 2) + [True]
         np.testing.assert_allclose(part["mahalanobis"], ref.distance)
+        np.testing.assert_array_equal(part["outside_limits"], ref.outside_limits)
+        np.testing.assert_array_equal(part["rectified_outside_limits"], ref.rectified_outside_limits)
 
 
 def test_bad_motions_are_flagged_and_others_solved():

@@ -53,7 +53,8 @@ prior: time_kernel(frame/time values, --time-scale, --kernel) (x) the per-frame
 output: every input column unchanged and in order, then <angle>_rectified, <point>_x/_y[/_z],
   constrained (the frame has a target), and per motion (repeated on its rows): converged,
   iterations, residual_mm (model unit), mahalanobis (of the whole motion), status ("ok",
-  or why the motion was not solved; also "invalid frames", "lengths differ between frames").
+  or why the motion was not solved; also "invalid frames", "lengths differ between frames"),
+  outside_limits, rectified_outside_limits (the frame's angles outside the range of motion).
 The table is read whole (a motion cannot be split). Exit status: 0 every motion solved,
   1 some motions not solved (kept and flagged), 2 usage error (nothing written).
 """

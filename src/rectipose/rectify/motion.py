@@ -294,6 +294,11 @@ class MotionRectification:
         joint limits added (see :mod:`rectipose.rectify.motion`).
     at_limit : ndarray of int8, shape (..., n_frames, dof), or None
         -1 / +1 where an angle ends at its lower / upper limit (with limits).
+
+    Computed on first access: ``points``; ``angle_cov`` (..., n_frames, dof, dof),
+    ``point_cov``, ``point_ellipsoids(level)`` and ``sample(size)`` (whole motions);
+    ``outside_limits`` and ``rectified_outside_limits`` (..., n_frames);
+    ``second_difference`` (...).
     """
 
     theta: np.ndarray
@@ -312,6 +317,30 @@ class MotionRectification:
     @property
     def _batch(self) -> tuple[int, ...]:
         return self.converged.shape
+
+    def _outside(self, theta: np.ndarray) -> np.ndarray | None:
+        from .result import outside
+
+        rom = self._extra.get("range_of_motion")
+        if rom is None:
+            return None
+        d = theta.shape[-1]
+        return outside(theta.reshape(-1, d), *rom).reshape(self._batch + (theta.shape[-2],))
+
+    @cached_property
+    def outside_limits(self) -> np.ndarray | None:
+        """Frames whose prediction lies outside the range of motion, shape (..., n_frames), or None.
+
+        The ``limits`` used, or without them the linkage's own, checked whether
+        or not they are used in solving (as :attr:`rectipose.Rectification.outside_limits`,
+        per frame); ``None`` without finite limits.
+        """
+        return self._outside(self.prediction)
+
+    @cached_property
+    def rectified_outside_limits(self) -> np.ndarray | None:
+        """Frames whose rectified angles lie outside the same limits, shape (..., n_frames), or None."""
+        return self._outside(self.theta)
 
     @cached_property
     def points(self) -> np.ndarray:
@@ -570,6 +599,15 @@ def frames_outside(theta: np.ndarray, lower: np.ndarray, upper: np.ndarray, vali
     return np.flatnonzero(bad.any(axis=(0, 2)))
 
 
+def _range_of_motion(bounds: tuple | None, limits: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """The limits to report against: those used, else the linkage's own (None if none is finite)."""
+    if bounds is not None:
+        return bounds
+    if np.any(np.isfinite(limits)):
+        return limits[:, 0], limits[:, 1]
+    return None
+
+
 def _one_frame(linkage, theta0, flat, prior, frames, point, lens, method, max_iter, tol, backend):
     """The reduced problem of a single constrained frame ``f`` as a posture problem, by ``rectify``."""
     from . import rectify
@@ -750,6 +788,7 @@ def rectify_motion(
             "prior": prior,
             "linkage": linkage,
             "lengths": lens,
+            "range_of_motion": _range_of_motion(bounds, linkage.limits),
             "point_jacobians": point_jacobians_of(linkage, np.repeat(lens, n_frames, axis=0)),
         },
     )

@@ -14,8 +14,10 @@ Columns (for a model with angles A, segments S, points P):
 
 Output: every input column unchanged and in order, then ``<angle>_rectified``,
 ``<point>_x/_y[/_z]`` of every point, ``constrained`` (the row's frame carries a target),
-and the motion's ``converged``, ``iterations``, ``residual_<unit>``, ``mahalanobis`` and
-``status`` repeated on each of its rows. A motion with a non-numeric cell, a repeated
+the motion's ``converged``, ``iterations``, ``residual_<unit>``, ``mahalanobis`` and
+``status`` repeated on each of its rows, and the frame's ``outside_limits`` /
+``rectified_outside_limits`` (its predicted / rectified angles outside the model's range
+of motion, checked whether or not ``limits`` is used). A motion with a non-numeric cell, a repeated
 frame, lengths that differ between its frames or no target at all is flagged (its
 prediction copied) without stopping the others. Motions with the same frames and the
 same constrained coordinates are rectified together in one batch.
@@ -142,8 +144,10 @@ class MotionPlan(_Plan):
         self.rectified_cols = [f"{a}{C.RECTIFIED}" for a in linkage.coordinate_names]
         self.point_cols = C.all_point_columns(linkage)
         diag = ["constrained", "converged", "iterations", self.residual_col, "mahalanobis", "status"]
+        diag += ["outside_limits", "rectified_outside_limits"]
         self.output_columns = self.rectified_cols + self.point_cols + diag
         self.dtypes = {"constrained": "bool", "converged": "bool", "iterations": "int64", "status": "str"}
+        self.dtypes.update(outside_limits="bool", rectified_outside_limits="bool")
         self._finish(columns, check_bool(replace, "replace"))
 
     def __call__(self, df: pd.DataFrame, row_offset: int = 0) -> tuple[pd.DataFrame, MotionReport]:
@@ -186,6 +190,8 @@ class MotionPlan(_Plan):
         iterations = np.zeros(n_motions, dtype=np.int64)
         residual = np.full(n_motions, np.nan)
         distance = np.full(n_motions, np.nan)
+        outside = np.zeros(n, dtype=bool)  # per row (frame)
+        outside_after = np.zeros(n, dtype=bool)
 
         # structure of each motion: its sorted times and which coordinates are constrained where
         groups: dict[tuple, list[tuple[int, np.ndarray]]] = {}
@@ -238,6 +244,9 @@ class MotionPlan(_Plan):
             converged[ms], iterations[ms] = res.converged, res.iterations
             residual[ms], distance[ms] = res.residual, res.distance
             status[ms] = res.status
+            if res.outside_limits is not None:
+                outside[orders] = res.outside_limits
+                outside_after[orders] = res.rectified_outside_limits
 
         data: dict[str, np.ndarray] = dict(zip(self.rectified_cols, out_theta.T))
         data.update(zip(self.point_cols, points.reshape(n, L.n_points * L.dim).T))
@@ -247,6 +256,8 @@ class MotionPlan(_Plan):
             iterations=iterations[codes],
             mahalanobis=distance[codes],
             status=status[codes],
+            outside_limits=outside,
+            rectified_outside_limits=outside_after,
         )
         data[self.residual_col] = residual[codes]
         report = MotionReport(
