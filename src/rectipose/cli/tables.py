@@ -11,7 +11,7 @@ import argparse
 import sys
 
 from . import EXIT_FAILED_ROWS, EXIT_OK, UsageError
-from ._motion import is_motion_output, write_motion
+from ._opensim import MOTION_SUFFIXES, is_motion_output, write_frame, write_motion
 
 COLUMNS_HELP = """\
 columns (for a model with angles A, segments S and points P; axes x, y[, z]):
@@ -58,6 +58,13 @@ output: every input column unchanged and in order, then <angle>_rectified, <poin
   outside_limits, rectified_outside_limits (the frame's angles outside the range of motion).
 The table is read whole (a motion cannot be split). Exit status: 0 every motion solved,
   1 some motions not solved (kept and flagged), 2 usage error (nothing written).
+BVH motions: INPUT walk.bvh (no --model: its skeleton is the model) with --targets FILE, a
+  table with a frame column (0-based frame index; --time-scale in frames) or a time column
+  (seconds, multiples of the frame time; --time-scale in seconds) and target columns, one
+  row per constrained frame (e.g. RightHand_end_target_x/_y/_z). The motion becomes the long
+  table above (columns motion, frame, time, <coordinate> per BVH channel, the targets):
+  -o out.bvh writes the rectified motion on the same skeleton and frame time (a motion not
+  solved: its prediction, exit 1), -o out.csv that table, -o out.mot / out.trc OpenSim files.
 """
 
 FORWARD_HELP = """\
@@ -115,10 +122,15 @@ RADIANS_HELP = {
 }
 
 
-def _common(p: argparse.ArgumentParser, command: str) -> None:
+def _common(p: argparse.ArgumentParser, command: str, motion: bool = False) -> None:
     from ..tables.files import DEFAULT_CHUNKSIZE
 
-    p.add_argument("input", metavar="INPUT", help="input: .csv, .csv.gz, .parquet, .pq, or - (CSV on stdin)")
+    p.add_argument(
+        "input",
+        metavar="INPUT",
+        help="input: .csv, .csv.gz, .parquet, .pq, or - (CSV on stdin)"
+        + ("; or a .bvh motion (its skeleton is the model; targets from --targets)" if motion else ""),
+    )
     p.add_argument(
         "-o",
         "--output",
@@ -126,7 +138,11 @@ def _common(p: argparse.ArgumentParser, command: str) -> None:
         default="-",
         help="output table, same formats (default: - stdout); "
         + (
-            "or .mot (OpenSim motion of the rectified coordinates, degrees) or .trc (markers at the points)"
+            "or .bvh (the rectified motion; with a .bvh INPUT), .mot (OpenSim motion of the rectified "
+            "coordinates, degrees) or .trc (markers at the points): these hold one motion"
+            if motion
+            else "or .mot (OpenSim motion of the rectified coordinates, degrees) or .trc "
+            "(markers at the points)"
             if command == "rectify"
             else "or .trc (markers at the points)"
             if command == "forward"
@@ -136,9 +152,9 @@ def _common(p: argparse.ArgumentParser, command: str) -> None:
     p.add_argument(
         "-m",
         "--model",
-        required=True,
+        required=not motion,
         help="seated-reach | planar:L1,L2,... | PATH.toml, .urdf, .xml/.mjcf (MJCF), .bvh "
-        "(see `rectipose models`)",
+        "(see `rectipose models`)" + ("; required unless INPUT is a .bvh motion" if motion else ""),
     )
     p.add_argument(
         "--lengths",
@@ -212,7 +228,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         epilog=MOTION_HELP,
         formatter_class=fmt,
     )
-    _common(p, "rectify")
+    _common(p, "rectify", motion=True)
+    p.add_argument(
+        "--targets",
+        metavar="FILE",
+        help="with a .bvh INPUT: table (CSV/Parquet) of the constrained frames, a frame column "
+        "(0-based) or a time column (seconds) and <point>_target_x/_y/_z columns",
+    )
     prior = p.add_mutually_exclusive_group()
     prior.add_argument(
         "--sd",
@@ -230,7 +252,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=_positive_float,
         required=True,
         metavar="S",
-        help="length scale of the time kernel, in the unit of the frame/time column",
+        help="length scale of the time kernel, in the unit of the frame/time column "
+        "(for a .bvh INPUT: frames, or seconds if --targets has a time column)",
     )
     p.add_argument(
         "--kernel",
@@ -382,34 +405,128 @@ def _rectify(args: argparse.Namespace, linkage, cov, degrees: bool, output: str)
     )
 
 
+def _is_bvh(path: str) -> bool:
+    return path != "-" and path.lower().endswith(".bvh")
+
+
 @_guard
 def run_rectify_motion(args: argparse.Namespace) -> int:
     """Run ``rectipose rectify-motion``."""
+    from .._output import check_output
     from ..tables import prior
     from ..tables.motion import rectify_motion_file
 
-    linkage = _model(args)
+    bvh_in, bvh_out, opensim_out = _is_bvh(args.input), _is_bvh(args.output), is_motion_output(args.output)
+    if bvh_in and args.model is not None:
+        raise UsageError("--model: not with a .bvh INPUT (the file's skeleton is the model)")
+    if bvh_in and args.targets is None:
+        raise UsageError(
+            "--targets FILE is required with a .bvh INPUT (the frames to constrain and their targets)"
+        )
+    if not bvh_in and args.targets is not None:
+        raise UsageError("--targets: only with a .bvh INPUT (a table holds its own target columns)")
+    if not bvh_in and args.model is None:
+        raise UsageError("the following arguments are required: -m/--model (unless INPUT is a .bvh motion)")
+    if bvh_out and not bvh_in:
+        raise UsageError(
+            f"Expected a .bvh INPUT for a .bvh output (its skeleton and frame time), got {args.input!r}"
+        )
     degrees = not args.radians
+    options = dict(
+        sd=args.sd, lengths=args.lengths, degrees=degrees, method=args.method, max_iter=args.max_iter,
+        tol=args.tol, limits=args.limits, replace=args.replace, time_scale=args.time_scale,
+        kernel=args.kernel, motion=args.motion_column, time=args.time_column,
+    )  # fmt: skip
+    if not (bvh_in or bvh_out or opensim_out):
+        linkage = _model(args)
+        cov = prior.read_covariance(args.cov, linkage, degrees=degrees) if args.cov else None
+        return _finish(args, rectify_motion_file(args.input, args.output, linkage, cov, **options))
+    from ..tables.files import _same_file
+
+    for other in (args.input, args.targets):
+        if other is not None and _same_file(other, args.output):
+            raise UsageError(f"Expected an output file other than the inputs, got {args.output!r} for both")
+    if bvh_out:
+        check_output(args.output, "output", (".bvh",))
+    elif opensim_out:
+        check_output(args.output, "output", MOTION_SUFFIXES)
+    else:
+        _check_table_output(args.output)
+    if bvh_in:
+        from ..io import read_bvh
+
+        linkage, theta, frame_time = read_bvh(args.input)
+    else:
+        linkage = _model(args)
     cov = prior.read_covariance(args.cov, linkage, degrees=degrees) if args.cov else None
-    report = rectify_motion_file(
-        args.input,
-        args.output,
-        linkage,
-        cov,
-        sd=args.sd,
-        lengths=args.lengths,
-        degrees=degrees,
-        method=args.method,
-        max_iter=args.max_iter,
-        tol=args.tol,
-        limits=args.limits,
-        replace=args.replace,
-        time_scale=args.time_scale,
-        kernel=args.kernel,
-        motion=args.motion_column,
-        time=args.time_column,
+    return _finish(
+        args,
+        _rectify_motion(
+            args, linkage, cov, options, theta if bvh_in else None, frame_time if bvh_in else None
+        ),
     )
-    return _finish(args, report)
+
+
+def _check_table_output(output: str) -> None:
+    from .._output import check_output
+    from ..tables.chunks import STDIO, table_format
+
+    table_format(output, "an output file")
+    if output != STDIO:
+        check_output(output, "output")
+
+
+def _rectify_motion(args: argparse.Namespace, linkage, cov, options: dict, theta, frame_time):
+    """A BVH motion (``theta`` given) or a table of one motion to a ``.bvh``/``.mot``/``.trc`` or table."""
+    import numpy as np
+    import pandas as pd
+
+    from ..io import write_bvh
+    from ..tables.chunks import Chunk
+    from ..tables.columns import RECTIFIED
+    from ..tables.motion import MotionPlan, bvh_motion_frame, motion_options, read_whole, write_table
+
+    cov, options = motion_options(linkage, cov, options)
+    if theta is not None:
+        targets, target_columns = read_whole(args.targets)
+        from pathlib import Path
+
+        df = bvh_motion_frame(
+            linkage, theta, frame_time, targets.to_pandas(), name=Path(args.input).stem,
+            motion=args.motion_column, time=args.time_column, degrees=options["degrees"],
+            what=f"targets file {args.targets!r}",
+        )  # fmt: skip
+        whole, columns = Chunk(frame=df), list(df.columns)
+        # the kernel runs on the column that placed the targets: frames, or seconds
+        options["time"] = args.time_column or ("time" if "time" in target_columns else "frame")
+    else:
+        whole, columns = read_whole(args.input)
+    plan = MotionPlan(linkage, columns, cov, **options)
+    df = whole.select(plan.input_columns)
+    if theta is None:  # a table into a .mot/.trc: one motion, written in frame order
+        ids = pd.unique(df[plan.motion_col])
+        if len(ids) != 1:
+            raise UsageError(
+                f"Expected one motion (column {plan.motion_col!r}) for {args.output!r}, got {len(ids)}; "
+                "write a table (.csv, .parquet) for several"
+            )
+    new, report = plan(df)
+    if not (_is_bvh(args.output) or is_motion_output(args.output)):
+        write_table(whole, args.output, new, plan.dropped)
+        return report
+    out = pd.concat([whole.to_pandas().drop(columns=list(plan.dropped)), new], axis=1)
+    order = np.argsort(
+        pd.to_numeric(out[plan.time_col], errors="coerce").to_numpy(dtype=float), kind="stable"
+    )
+    out = out.iloc[order]
+    if _is_bvh(args.output):
+        values = out[[f"{c}{RECTIFIED}" for c in linkage.coordinate_names]].to_numpy(dtype=float)
+        if options["degrees"]:
+            values = np.where(linkage.is_slide, values, np.deg2rad(values))
+        write_bvh(args.output, linkage, values, frame_time)
+    else:
+        write_frame(args.output, linkage, out, coordinates=RECTIFIED, degrees=options["degrees"])
+    return report
 
 
 @_guard

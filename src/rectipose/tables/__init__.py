@@ -10,6 +10,7 @@ specifications in :mod:`rectipose.tables.prior`.
 - :func:`rectify_file`, :func:`forward_file`, :func:`fit_file`: CSV/Parquet file
   in, file out, in chunks of bounded memory; return a :class:`TableReport`.
 - :func:`rectify_motion_frame`, :func:`rectify_motion_file`: long tables of motions
+  (:func:`bvh_motion_frame`: one motion, e.g. a BVH file's, and its targets as such a table)
   (one row per frame), see :mod:`rectipose.tables.motion`.
 """
 
@@ -17,7 +18,7 @@ from __future__ import annotations
 
 from .files import fit_file, forward_file, rectify_file
 from .frame import fit_frame, forward_frame, rectify_frame
-from .motion import rectify_motion_file, rectify_motion_frame
+from .motion import bvh_motion_frame, rectify_motion_file, rectify_motion_frame
 from .prior import read_covariance
 from .report import TableReport
 
@@ -30,6 +31,7 @@ __all__ = [
     "fit_file",
     "rectify_motion_frame",
     "rectify_motion_file",
+    "bvh_motion_frame",
     "read_covariance",
     "TableReport",
 ]

@@ -363,6 +363,183 @@ def rectify_motion_frame(
     return pd.concat([base, new], axis=1)
 
 
+def read_whole(src: Any) -> tuple[Any, list[str]]:
+    """A CSV/Parquet table read whole: a :class:`~rectipose.tables.chunks.Chunk` and its columns.
+
+    ``-`` is CSV on stdin.
+    """
+    from .chunks import Chunk, TableReader
+
+    reader = TableReader(str(src), 1 << 20)
+    try:
+        chunks = list(reader)
+        if not chunks:
+            return reader.empty_chunk(), reader.columns
+        if reader.format == "parquet":
+            import pyarrow as pa
+
+            table = pa.Table.from_batches([c._batch for c in chunks]).combine_chunks()
+            return Chunk(batch=table.to_batches()[0]), reader.columns
+        import pandas as pd
+
+        return Chunk(frame=pd.concat([c.to_pandas() for c in chunks], ignore_index=True)), reader.columns
+    finally:
+        reader.close()
+
+
+def motion_options(linkage: Linkage, cov: Any, options: dict[str, Any]) -> tuple[np.ndarray, dict[str, Any]]:
+    """The per-frame covariance and :class:`MotionPlan` options from ``sd``/``cov`` and ``lengths``."""
+    from . import prior
+
+    options = dict(options)
+    sd = options.pop("sd", None)
+    cov = prior.covariance(linkage, cov=cov, sd=sd, degrees=options.get("degrees", True))
+    options["lengths"] = prior.parse_lengths(linkage, options.get("lengths"))
+    return cov, options
+
+
+def write_table(whole: Any, dst: str, new: pd.DataFrame, dropped: Sequence[str]) -> None:
+    """Write the input columns of ``whole`` and the ``new`` columns to ``dst``, atomically."""
+    from .chunks import TableWriter
+
+    writer = TableWriter(dst)
+    try:
+        writer.write(whole, new, dropped)
+    except BaseException:
+        writer.abort()
+        raise
+    writer.commit()
+
+
+def bvh_motion_frame(
+    linkage: Linkage,
+    theta: Any,
+    frame_time: float,
+    targets: pd.DataFrame,
+    *,
+    name: str = "motion",
+    motion: str = "motion",
+    time: str | None = None,
+    degrees: bool = True,
+    what: str = "targets",
+) -> pd.DataFrame:
+    """The long table of one motion (e.g. of a BVH file) with its targets, as the motion tables read it.
+
+    Parameters
+    ----------
+    linkage : Linkage
+    theta : array_like, shape (n_frames, dof)
+        The motion, radians (slides in the linkage's unit), e.g. from :func:`rectipose.io.read_bvh`.
+    frame_time : float
+        Seconds per frame.
+    targets : pandas.DataFrame
+        One row per constrained frame: a ``frame`` column (frame indices ``0 .. n_frames - 1``)
+        or a ``time`` column (seconds, frame ``f`` at ``f * frame_time``), and target columns
+        ``<point>_target_x/_y/_z`` (other columns are carried along).
+    name : str, default "motion"
+        The motion's id (the ``motion`` column's value).
+    motion : str, default "motion"
+        Name of the motion id column.
+    time : {"frame", "time"}, optional
+        The column of ``targets`` that places its rows (default ``"time"`` if present, else
+        ``"frame"``); the time kernel of :func:`rectify_motion_frame` runs on its values.
+    degrees : bool, default True
+        Angle columns in degrees (else radians).
+    what : str
+        How messages name ``targets`` (e.g. the file name).
+
+    Returns
+    -------
+    table : pandas.DataFrame
+        ``n_frames`` rows in frame order: ``motion``, ``frame``, ``time`` (seconds), a column per
+        coordinate, then the columns of ``targets`` on their frames (empty elsewhere).
+
+    Raises
+    ------
+    ValueError
+        Naming ``what``: no ``frame``/``time`` column, frames that do not exist, times that
+        are not frame times, a frame on two rows, a non-numeric frame, time or target cell,
+        or a column that would replace one made from the motion.
+
+    Examples
+    --------
+    >>> import numpy as np, pandas as pd, rectipose
+    >>> arm = rectipose.models.planar_arm([300.0, 250.0])
+    >>> table = bvh_motion_frame(arm, np.zeros((4, 2)), 0.5,
+    ...                          pd.DataFrame({"frame": [3], "p2_target_x": [500.0], "p2_target_y": [100.0]}))
+    >>> table.columns.tolist()
+    ['motion', 'frame', 'time', 'q1', 'q2', 'p2_target_x', 'p2_target_y']
+    >>> table["time"].tolist(), table["p2_target_x"].tolist()
+    ([0.0, 0.5, 1.0, 1.5], [nan, nan, nan, 500.0])
+    """
+    import pandas as pd
+
+    theta = np.asarray(theta, dtype=float)
+    n = len(theta)
+    columns = [str(c) for c in targets.columns]
+    key = time if time is not None else "time" if "time" in columns else "frame"
+    if key not in ("frame", "time"):
+        raise ValueError(f"Expected the frame or time column of {what} to be 'frame' or 'time', got {key!r}")
+    C.require_columns(columns, [key], f"frame or time column of {what}")
+    made = [motion, "frame", "time", *linkage.coordinate_names]
+    clash = [c for c in columns if c in made and c != key]
+    if clash:
+        raise ValueError(
+            f"Expected no column {clash[0]!r} in {what}: the table made from the motion has it "
+            f"(the columns {made[:3]} and one per coordinate)"
+        )
+    points = C.find_target_points(linkage, columns)
+    target_cols = [f"{p}{C.TARGET}_{ax}" for p in points for ax in C.target_axes(linkage, p, columns)]
+    for col in [key, *target_cols]:
+        values = pd.to_numeric(targets[col], errors="coerce")
+        given = targets[col].notna() & (targets[col].astype(str).str.strip() != "")
+        bad = np.flatnonzero((values.isna() & given).to_numpy())
+        if bad.size:
+            raise ValueError(
+                f"Expected numbers in column {col!r} of {what}, got {str(targets[col].iloc[bad[0]])!r} "
+                f"at data row {bad[0] + 1}"
+            )
+    keys = pd.to_numeric(targets[key], errors="coerce").to_numpy(dtype=float)
+    if np.any(np.isnan(keys)):
+        raise ValueError(f"Expected a value in column {key!r} of {what} on every row, got an empty cell "
+                         f"at data row {int(np.flatnonzero(np.isnan(keys))[0]) + 1}")  # fmt: skip
+    if key == "time":
+        steps = keys / frame_time
+        frames = np.rint(steps)
+        off = np.abs(steps - frames) > 1e-6
+        if off.any():
+            raise ValueError(
+                f"Expected times in {what} at frames (multiples of the frame time {frame_time:g} s), "
+                f"got {keys[off][:5].tolist()}"
+            )
+    else:
+        frames = keys
+        if np.any(frames != np.rint(frames)):
+            raise ValueError(
+                f"Expected integer frame indices in column 'frame' of {what}, "
+                f"got {frames[frames != np.rint(frames)][:5].tolist()}"
+            )
+    frames = frames.astype(np.int64)
+    outside = sorted(set(frames[(frames < 0) | (frames >= n)].tolist()))
+    if outside:
+        raise ValueError(
+            f"Expected target frames within the motion's {n} frames (0..{n - 1}) in {what}, "
+            f"got frames {outside[:10]} that do not exist"
+        )
+    count = Counter(frames.tolist())
+    twice = sorted(f for f, c in count.items() if c > 1)
+    if twice:
+        raise ValueError(f"Expected each frame once in {what}, got frames {twice[:10]} on several rows")
+    angles = _to_degrees(linkage, theta) if degrees else theta
+    base = pd.DataFrame({motion: [name] * n, "frame": np.arange(n), "time": np.arange(n) * frame_time})
+    base = pd.concat([base, pd.DataFrame(angles, columns=list(linkage.coordinate_names))], axis=1)
+    extra = targets.drop(columns=[key]).copy()
+    for col in target_cols:
+        extra[col] = pd.to_numeric(extra[col], errors="coerce")
+    extra.index = frames
+    return base.join(extra)
+
+
 def rectify_motion_file(
     src: Any,
     dst: Any,
@@ -383,44 +560,19 @@ def rectify_motion_file(
     """
     from .._output import check_output
     from ..models.spec import load_model
-    from . import prior
-    from .chunks import STDIO, Chunk, TableReader, TableWriter, table_format
+    from .chunks import STDIO, table_format
     from .files import _same_file
 
     linkage = load_model(model)
-    sd = options.pop("sd", None)
-    degrees = options.get("degrees", True)
-    cov = prior.covariance(linkage, cov=cov, sd=sd, degrees=degrees)
-    options["lengths"] = prior.parse_lengths(linkage, options.get("lengths"))
+    cov, options = motion_options(linkage, cov, options)
     src, dst = str(src), str(dst)
     if _same_file(src, dst):
         raise ValueError(f"Expected an output file other than the input, got {dst!r} for both")
     table_format(dst, "an output file")
     if dst != STDIO:
         check_output(dst, "output")
-    reader = TableReader(src, 1 << 20)
-    try:
-        plan = MotionPlan(linkage, reader.columns, cov, **options)
-        chunks = list(reader)
-        if not chunks:
-            whole = reader.empty_chunk()
-        elif reader.format == "parquet":
-            import pyarrow as pa
-
-            table = pa.Table.from_batches([c._batch for c in chunks]).combine_chunks()
-            whole = Chunk(batch=table.to_batches()[0])
-        else:
-            import pandas as pd
-
-            whole = Chunk(frame=pd.concat([c.to_pandas() for c in chunks], ignore_index=True))
-        new, report = plan(whole.select(plan.input_columns))
-        writer = TableWriter(dst)
-        try:
-            writer.write(whole, new, plan.dropped)
-        except BaseException:
-            writer.abort()
-            raise
-        writer.commit()
-    finally:
-        reader.close()
+    whole, columns = read_whole(src)
+    plan = MotionPlan(linkage, columns, cov, **options)
+    new, report = plan(whole.select(plan.input_columns))
+    write_table(whole, dst, new, plan.dropped)
     return report

@@ -1,5 +1,7 @@
 """``-o result.mot`` / ``-o points.trc``: a command's table written as an OpenSim motion or marker file.
 
+(OpenSim's formats only; ``rectify-motion -o out.bvh`` writes with :func:`rectipose.io.write_bvh`.)
+
 The command writes its usual table to a temporary CSV file; the columns the
 format needs are then written with :func:`rectipose.io.write_mot`
 (``<coordinate>_rectified``, or ``<coordinate>`` for ``forward``) or
@@ -51,12 +53,9 @@ def write_motion(
     report
         What ``run_table`` returned.
     """
-    import numpy as np
     import pandas as pd
 
     from .._output import check_output
-    from ..io import write_mot, write_trc
-    from ..tables import columns as C
 
     mot = output.lower().endswith(".mot")
     if mot and coordinates is None:
@@ -66,6 +65,22 @@ def write_motion(
         table = os.path.join(tmp, "table.csv")
         report = run_table(table)
         frame = pd.read_csv(table)
+    write_frame(output, linkage, frame, coordinates=coordinates, degrees=degrees)
+    return report
+
+
+def write_frame(output: str, linkage: Any, frame: Any, *, coordinates: str | None, degrees: bool) -> None:
+    """Write the rows of a command's output table as ``output`` (``.mot`` or ``.trc``), in their order.
+
+    Parameters are those of :func:`write_motion`; ``frame`` is the table (pandas).
+    A ``time`` column gives the times (seconds), else rows are 0, 1, 2, ... seconds apart.
+    """
+    import numpy as np
+
+    from ..io import write_mot, write_trc
+    from ..tables import columns as C
+
+    mot = output.lower().endswith(".mot")
     time = frame["time"].to_numpy(dtype=float) if "time" in frame.columns else None
     if mot:
         cols = [f"{c}{coordinates}" for c in linkage.coordinate_names]
@@ -76,4 +91,3 @@ def write_motion(
     else:
         points = frame[C.all_point_columns(linkage)].to_numpy(dtype=float)
         write_trc(output, linkage, points.reshape(len(frame), linkage.n_points, linkage.dim), time)
-    return report
