@@ -333,3 +333,24 @@ def test_bvh_motion_frame_matches_rectify_motion_frame(walk):
     )
     got = out[[f"{c}_rectified" for c in linkage.coordinate_names]].to_numpy()
     np.testing.assert_allclose(np.where(linkage.is_slide, got, np.deg2rad(got)), want.theta, atol=1e-12)
+
+
+def test_documented_example_command(tmp_path):
+    """The command of docs/howto/motions.rst on examples/reach.bvh: feet kept, the hand on its target."""
+    root = os.path.join(os.path.dirname(__file__), "..", "examples")
+    dst = tmp_path / "reach_rectified.bvh"
+    src, targets = os.path.join(root, "reach.bvh"), os.path.join(root, "reach_targets.csv")
+    run = cli("rectify-motion", src, "--targets", targets, "-o", dst, "--time-scale", 8, "--sd", 5)
+    assert run.returncode == 0, run.stderr
+    linkage, theta, frame_time = read_bvh(dst)
+    given = read_bvh(os.path.join(root, "reach.bvh"))[1]
+    points = linkage.forward(theta)
+    index = linkage.point_names.index
+    for _, row in pd.read_csv(targets).iterrows():
+        for point in ("LeftFoot_end", "RightFoot_end", "RightHand_end"):
+            want = row[[f"{point}_target_{a}" for a in "xyz"]].to_numpy(float)
+            if np.isfinite(want).all():
+                np.testing.assert_allclose(points[int(row["frame"]), index(point)], want, atol=1e-8)
+    slide = np.abs(points[:, index("LeftFoot_end")] - [9.0, 0.0, 14.0]).max()
+    before = np.abs(linkage.forward(given)[:, index("LeftFoot_end")] - [9.0, 0.0, 14.0]).max()
+    assert before > 5.0 and slide < 0.5  # cm: between the constrained frames too (0.26)
