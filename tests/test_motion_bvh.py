@@ -354,3 +354,24 @@ def test_documented_example_command(tmp_path):
     slide = np.abs(points[:, index("LeftFoot_end")] - [9.0, 0.0, 14.0]).max()
     before = np.abs(linkage.forward(given)[:, index("LeftFoot_end")] - [9.0, 0.0, 14.0]).max()
     assert before > 5.0 and slide < 0.5  # cm: between the constrained frames too (0.26)
+
+
+def test_cli_table_of_one_motion_to_mot_in_frame_order(walk, tmp_path):
+    """A long table (rows shuffled) on a BVH skeleton: ``-o .mot`` writes its frames in time order."""
+    path, given, foot, hand = walk
+    linkage, theta, frame_time = read_bvh(path)
+    long = rectipose.tables.bvh_motion_frame(linkage, theta, frame_time, targets_table([9], foot, hand))
+    src = tmp_path / "motion.csv"
+    long.sample(frac=1.0, random_state=1).to_csv(src, index=False)
+    run = cli("rectify-motion", src, "--model", path, "-o", tmp_path / "out.mot", "--time-scale", 0.15)
+    assert run.returncode == 0, run.stderr
+    run = cli("rectify-motion", src, "--model", path, "-o", tmp_path / "out.csv", "--time-scale", 0.15)
+    assert run.returncode == 0, run.stderr
+    table = pd.read_csv(tmp_path / "out.csv").sort_values("time")
+    mot = (tmp_path / "out.mot").read_text().splitlines()
+    body = pd.read_csv(tmp_path / "out.mot", sep="\t", skiprows=mot.index("endheader") + 1)
+    np.testing.assert_allclose(body["time"], FRAME_TIME * np.arange(N_FRAMES), atol=1e-12)
+    names = linkage.coordinate_names
+    rot = ~linkage.is_slide
+    got, want = body[names].to_numpy(), table[[f"{c}_rectified" for c in names]].to_numpy()
+    np.testing.assert_allclose(got[:, rot], want[:, rot], rtol=1e-8, atol=1e-8)

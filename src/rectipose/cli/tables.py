@@ -224,7 +224,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="rectify a long table of predicted motions (one row per frame) with a prior over time",
         description="Rectify every motion of a long table (rows = frames, a motion id column and a "
         "frame or time column) so its constrained frames meet their targets, the corrections spread "
-        "over the other frames by a time kernel; keeps every input column and row.",
+        "over the other frames by a time kernel; keeps every input column and row. Or a BVH motion "
+        "(INPUT walk.bvh, --targets FILE) into a rectified BVH (-o out.bvh).",
         epilog=MOTION_HELP,
         formatter_class=fmt,
     )
