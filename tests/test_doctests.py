@@ -11,6 +11,7 @@ MODULES = [
     "rectipose.models.planar",
     "rectipose.rectify",
     "rectipose.sampling",
+    "rectipose.demos.drive",
 ]
 
 
