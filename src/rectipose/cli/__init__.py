@@ -66,6 +66,53 @@ def check_plot_option(path: str, option: str = "--plot") -> None:
     import matplotlib  # noqa: F401
 
 
+STATURE_HELP = (
+    "standing height, mm: scale the built-in model's default segment lengths to it "
+    "(whole-body, seated-reach; default 1756, the ANSUR II mean man)"
+)
+
+
+def add_stature_option(p: argparse.ArgumentParser) -> None:
+    """Add ``--stature MM`` (scales a built-in model chosen by name; see :func:`load_model_option`)."""
+    p.add_argument("--stature", metavar="MM", help=STATURE_HELP)
+
+
+def load_model_option(
+    spec: str, stature: str | None, option: str = "--model", hint: str = "; give its lengths with --lengths"
+):
+    """The linkage of ``--model spec`` scaled to ``--stature`` (a built-in model with a stature only).
+
+    Raises
+    ------
+    UsageError
+        Naming ``--stature``: not a positive finite number, or the model is not
+        a built-in one that scales with stature (a model file or ``planar:``
+        has its own lengths: use ``--lengths``).
+    """
+    import inspect
+    import math
+
+    from ..models import BUILTIN
+    from ..models.spec import load_model
+
+    if stature is None:
+        return load_model(spec)
+    try:
+        height = float(stature)
+    except ValueError:
+        height = math.nan
+    if not (math.isfinite(height) and height > 0):
+        raise UsageError(f"Expected --stature a positive number of mm, got {stature!r}")
+    name = str(spec).strip()
+    if name not in BUILTIN or "stature" not in inspect.signature(BUILTIN[name]).parameters:
+        scaled = ", ".join(n for n, f in BUILTIN.items() if "stature" in inspect.signature(f).parameters)
+        raise UsageError(
+            f"Expected --stature only with a built-in model that scales with stature ({scaled}), "
+            f"got {option} {spec!r}{hint}"
+        )
+    return load_model(name, stature=height)
+
+
 class Terminated(BaseException):
     """Raised in the main thread by SIGTERM or SIGHUP, so that outputs are cleaned up as for SIGINT."""
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import EXIT_FAILED_ROWS, EXIT_OK, UsageError
+from . import EXIT_FAILED_ROWS, EXIT_OK, UsageError, add_stature_option, load_model_option
 
 COLUMNS_HELP = """\
 columns (for a model with angles A, segments S and points P; axes x, y[, z]):
@@ -107,8 +107,9 @@ def _common(p: argparse.ArgumentParser, command: str) -> None:
         "-m",
         "--model",
         required=True,
-        help="seated-reach | planar:L1,L2,... | PATH.toml (see `rectipose models`)",
+        help="seated-reach | whole-body | planar:L1,L2,... | PATH.toml (see `rectipose models`)",
     )
+    add_stature_option(p)
     p.add_argument(
         "--lengths",
         nargs="+",
@@ -210,6 +211,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "with the column names a table for them uses.",
     )
     p.add_argument("specs", nargs="*", metavar="MODEL", help="models to describe (default: the built-ins)")
+    add_stature_option(p)
     p.set_defaults(func=run_models)
 
 
@@ -229,9 +231,7 @@ def _finish(args: argparse.Namespace, report) -> int:
 
 
 def _model(args: argparse.Namespace):
-    from ..models.spec import load_model
-
-    return load_model(args.model)
+    return load_model_option(args.model, args.stature)
 
 
 def _guard(run):
@@ -365,12 +365,12 @@ def describe(linkage) -> str:
 def run_models(args: argparse.Namespace) -> int:
     """Run ``rectipose models``."""
     from ..models import BUILTIN
-    from ..models.spec import load_model
 
     if args.specs:
-        blocks = [f"{spec}\n{describe(load_model(spec))}" for spec in args.specs]
+        linkages = [load_model_option(spec, args.stature, "model", hint="") for spec in args.specs]
+        blocks = [f"{spec}\n{describe(linkage)}" for spec, linkage in zip(args.specs, linkages)]
     else:
-        blocks = [f"{name}\n{describe(ctor())}" for name, ctor in BUILTIN.items()]
+        blocks = [f"{name}\n{describe(load_model_option(name, args.stature))}" for name in BUILTIN]
         blocks.append(
             "planar:L1,L2,...\n  a 2-D arm with one angle per segment and the given lengths: angles q1..qn, "
             "segments s1..sn, points p0..pn (try `rectipose models planar:300,250`)"

@@ -16,7 +16,7 @@ its default 50th-percentile man (stature 1756 mm). World frame as the model's:
 the seat's H-point (the pelvis origin, midway between the hip centres).
 
 Reference posture (hand-built, degrees, the model's sign conventions)
--------------------------------------------------------------------
+---------------------------------------------------------------------
 Spine and neck upright (0); hips flexed 90 (thighs horizontal), abducted 5;
 knees flexed 75 (right) and 85 (left) (``knee_flexion`` is positive in this
 model, 0 = straight); left ankle plantarflexed 5; shoulders flexed 60, elbows
@@ -24,7 +24,7 @@ flexed 50, forearms pronated 45; everything else 0. The pelvis sits at the
 H-point with its axes level.
 
 Vehicle layout (assumptions, chosen so that the reference posture is near it)
-----------------------------------------------------------------------------
+-----------------------------------------------------------------------------
 - Floor (heel plane): ``y = -500`` mm (the heel point 500 mm below the
   H-point, a tall, upright, heavy-vehicle seat; with an upright spine and
   horizontal thighs a car's 250-300 mm does not fit the reference posture).

@@ -94,7 +94,9 @@ joint-centre to joint-centre:
   (416 mm) less 20 mm from the acromion to the joint centre below it: 188 mm.
 
 These are population-average proportions, not one person's measurements:
-pass ``lengths=`` for a subject.
+pass ``lengths=`` for a subject. ``stature=`` scales all four defaults by
+``stature / 1756`` (geometric similarity: three of them are fractions of
+stature; the clavicle, from a breadth, is scaled likewise, an assumption).
 
 Range-of-motion limits
 ----------------------
@@ -167,8 +169,11 @@ LIMITS_DEG = {
 ANGLES = tuple(LIMITS_DEG)
 
 
-def _lengths(lengths: Any) -> dict[str, float]:
+def _lengths(lengths: Any, stature: Any = None) -> dict[str, float]:
     lens = dict(DEFAULT_LENGTHS)
+    if stature is not None:
+        h = check_real(stature, "stature", low=0.0, strict_low=True)
+        lens = {key: val * h / STATURE for key, val in lens.items()}
     if lengths is None:
         return lens
     if hasattr(lengths, "items"):
@@ -183,7 +188,7 @@ def _lengths(lengths: Any) -> dict[str, float]:
     return dict(zip(lens, arr.tolist()))
 
 
-def seated_reach(lengths: Any = None) -> Linkage:
+def seated_reach(lengths: Any = None, *, stature: Any = None) -> Linkage:
     """The seven-DOF seated reach linkage of Faraway, Zhang & Chaffin (1999).
 
     Points ``asis`` (root), ``sternum``, ``shoulder``, ``elbow``, ``hand``;
@@ -196,7 +201,10 @@ def seated_reach(lengths: Any = None) -> Linkage:
     lengths : mapping or array_like of shape (4,), optional
         Default segment lengths (mm) to use instead of the average man's:
         ``{segment_name: length}`` (others keep their defaults) or all four
-        in segment order.
+        in segment order (after the ``stature`` scaling).
+    stature : float, optional
+        Standing height in mm: every default length is scaled by
+        ``stature / 1756`` (the ANSUR II mean male stature). Default 1756.
 
     Returns
     -------
@@ -205,9 +213,10 @@ def seated_reach(lengths: Any = None) -> Linkage:
     Raises
     ------
     ValueError
-        If a segment name is unknown or ``lengths`` has the wrong shape.
+        If a segment name is unknown, ``lengths`` has the wrong shape, or
+        ``stature`` is not a positive finite number.
     """
-    lens = _lengths(lengths)
+    lens = _lengths(lengths, stature)
     lim = np.deg2rad(np.array([LIMITS_DEG[a] for a in ANGLES]))
     retract = rotation_about(np.array([0.0, 1.0, 0.0]), np.deg2rad(-CLAVICLE_RETRACTION_DEG))
     segments = [
