@@ -61,6 +61,15 @@ The model, in four parts (every default is a field of a dataclass below):
 
 Everything is seeded: the same ``seed`` gives the same population.
 
+**Other linkages, trees and slides.** ``simulate(linkage=...)`` takes any 3-D
+linkage, a tree with slides included (e.g. a floating pelvis), given a
+:class:`PostureModel` for its coordinates, a :class:`ReachRegion` naming its
+points and segments, and ``point=``. The posture model's values are keyed by
+coordinate name: degrees for angles, the linkage's length unit for slides
+(``linkage.coordinate_names``, ``linkage.is_slide``); the table has one
+column per coordinate in the same units. A segment of length 0 (a point at a
+joint origin, such as a floating pelvis) stays 0.
+
 Examples
 --------
 >>> from rectipose.simulate import simulate
@@ -135,6 +144,21 @@ def _joint_correlation(linkage: Linkage, rho: float) -> np.ndarray:
     return corr
 
 
+def _what(linkage: Linkage, what: str) -> str:
+    """How messages name a per-coordinate value: ``"<what> angle"``, or coordinate with slides."""
+    return f"{what} {'coordinate' if linkage.has_slides else 'angle'}"
+
+
+def _from_table_units(linkage: Linkage, values: np.ndarray) -> np.ndarray:
+    """Degrees to radians for the angles; slides (length unit) unchanged; shape (..., dof)."""
+    return np.where(linkage.is_slide, values, np.deg2rad(values))
+
+
+def _to_table_units(linkage: Linkage, theta: np.ndarray) -> np.ndarray:
+    """Radians to degrees for the angles; slides (length unit) unchanged; shape (..., dof)."""
+    return np.where(linkage.is_slide, theta, np.rad2deg(theta))
+
+
 def _by_name(values: Mapping[str, float], names: tuple[str, ...], what: str, default: float | None):
     out = np.empty(len(names))
     for key in values:
@@ -194,7 +218,8 @@ class Anthropometry:
                 out[i] = DRILLIS_CONTINI[name]
             else:
                 out[i] = linkage.lengths[i] / male
-        if np.any(out <= 0) or not np.all(np.isfinite(out)):
+        zero = linkage.lengths == 0  # a point at a joint origin (e.g. a floating pelvis) stays there
+        if np.any((out <= 0) & ~zero) or np.any(out < 0) or not np.all(np.isfinite(out)):
             raise ValueError(f"Expected positive finite ratios, got {out.tolist()}")
         return out
 
@@ -268,9 +293,11 @@ TRIAL_SD_DEG = {
 class PostureModel:
     """How subjects reach: a smooth mean posture per target plus correlated deviations.
 
-    All values are degrees, by angle name (defaults: the seated-reach model).
-    For another linkage, give every mapping; a missing angle of ``neutral``
-    defaults to the middle of its limits (0 if unlimited).
+    All values are by coordinate name (``linkage.coordinate_names``): degrees
+    for angles, the linkage's length unit (mm) for slides (defaults: the
+    seated-reach model). For another linkage, give every mapping; a missing
+    coordinate of ``neutral`` defaults to the middle of its limits (0 if
+    unlimited).
 
     Parameters
     ----------
@@ -292,17 +319,20 @@ class PostureModel:
     rho_joint: float = 0.3
 
     def neutral_angles(self, linkage: Linkage) -> np.ndarray:
-        """Neutral posture, radians, shape (dof,)."""
+        """Neutral posture, shape (dof,): radians for angles, the length unit for slides."""
         lim = linkage.limits
         mid = np.where(np.isfinite(lim).all(axis=1), lim.mean(axis=1), 0.0)
-        given = _by_name(self.neutral, linkage.angle_names, "neutral angle", np.nan)
-        return np.where(np.isnan(given), mid, np.deg2rad(given))
+        given = _by_name(self.neutral, linkage.coordinate_names, _what(linkage, "neutral"), np.nan)
+        return np.where(np.isnan(given), mid, _from_table_units(linkage, given))
 
     def covariances(self, linkage: Linkage) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Prior, subject-level and trial-level covariances, radians squared, (dof, dof) each."""
+        """Prior, subject-level and trial-level covariances, (dof, dof) each.
+
+        Radians squared for angles, the length unit squared for slides.
+        """
         if not (-1 < self.rho_joint < 1):
             raise ValueError(f"Expected -1 < rho_joint < 1, got {self.rho_joint!r}")
-        names = linkage.angle_names
+        names = linkage.coordinate_names
         corr = _joint_correlation(linkage, self.rho_joint)
         out = []
         for what, sd in (
@@ -310,7 +340,7 @@ class PostureModel:
             ("subject sd", self.subject_sd),
             ("trial sd", self.trial_sd),
         ):
-            s = np.deg2rad(_by_name(sd, names, what, None))
+            s = _from_table_units(linkage, _by_name(sd, names, what, None))
             if np.any(s < 0):
                 raise ValueError(f"Expected non-negative {what}s, got {s.tolist()}")
             out.append(np.diag(s) @ (np.eye(len(names)) if what == "prior sd" else corr) @ np.diag(s))
@@ -375,7 +405,7 @@ class Population(NamedTuple):
     mean_theta : ndarray, shape (T, dof)
         Population-mean posture per target, radians.
     theta : ndarray, shape (S, T, dof)
-        True angles, radians, within ``linkage.limits``.
+        True coordinates, within ``linkage.limits``: radians for angles, mm for slides.
     points : ndarray, shape (S, T, n_points, 3)
         True joint coordinates: forward kinematics of ``theta`` with each subject's lengths, mm.
     point : str
@@ -400,7 +430,8 @@ class Population(NamedTuple):
         Columns: ``subject`` (1..S), ``trial`` (1..T, the target index), ``sex``,
         ``stature`` (mm), one column per segment name (mm), ``<point>_target_x/y/z``
         (mm), ``<p>_x/_y/_z`` for every point ``p`` (true coordinates, mm), one
-        column per angle name (true angles, degrees), and ``source``
+        column per coordinate name (true angles in degrees; slides, if any, in
+        mm), and ``source``
         (``"simulated"`` in every row: the study's tables and figure say so when they
         ran on such data). Needs pandas.
         """
@@ -423,9 +454,9 @@ class Population(NamedTuple):
         for j, name in enumerate(link.point_names):
             for k, ax in enumerate(axes):
                 cols[f"{name}_{ax}"] = pts[:, j, k]
-        deg = np.rad2deg(self.theta.reshape(s * t, link.dof))
-        for k, name in enumerate(link.angle_names):
-            cols[name] = deg[:, k]
+        values = _to_table_units(link, self.theta.reshape(s * t, link.dof))
+        for k, name in enumerate(link.coordinate_names):
+            cols[name] = values[:, k]
         cols[SOURCE_COLUMN] = SIMULATED
         return pd.DataFrame(cols)
 

@@ -14,7 +14,8 @@ of measured (or simulated, see :mod:`rectipose.simulate`) reach postures:
    joint limits) with three covariances: the model's (``"model"``:
    ``Sigma_hat``; the per-row predictive covariance is ``Sigma_hat`` times a
    scalar, which gives the same rectified posture), its diagonal
-   (``"diagonal"``) and the identity (``"identity"``);
+   (``"diagonal"``) and the identity (``"identity"``; with slides: an SD of
+   1 radian per angle and 1 length unit per slide);
 5. measure the distance of every joint from its true (measured) position,
    before and after, and report per joint the median in mm, in the layout of
    the paper's Table 2, and the median per-posture percentage reduction (its
@@ -24,13 +25,19 @@ Input layout (the simulated population's, :meth:`rectipose.simulate.Population.t
 the column conventions of the ``rectipose`` tables):
 
 - ``subject``: subject identifier (any type);
-- one column per angle name of the model, true angles in **degrees**;
+- one column per coordinate of the model (``linkage.coordinate_names``): true
+  angles in **degrees**; slides (a tree's translational coordinates, e.g. a
+  floating pelvis) in the model's length unit (mm);
 - ``<point>_target_x``, ``<point>_target_y``, ``<point>_target_z``: the target of
   the constrained point (mm; exactly one point has target columns);
 - segment lengths, one column per segment name (mm) and/or true joint
   coordinates ``<p>_x``, ``<p>_y``, ``<p>_z`` for every point ``p`` (mm). When
-  lengths are missing they are the distances between consecutive points; when
-  the coordinates are missing they are the forward kinematics of the angles;
+  lengths are missing they are the distances between each segment's two points
+  (its parent point and its own; a tree's branches included), which a joint
+  with slides does not preserve: a model with slides needs the length columns;
+  when the coordinates are missing they are the forward kinematics of the
+  angles; given coordinates are moved so that the root is at the model's root
+  position;
 - the covariates (by default the target columns and ``stature`` if present).
 
 Rows with a missing value in a needed column are left out (and counted in
@@ -166,15 +173,16 @@ class StudyResult:
 
     def table(self) -> str:
         """Readable tables: median error (mm) before/after (paper's Table 2) and % reduction (Table 1)."""
+        w = max([10] + [len(j) + 1 for j in self.joints])  # a tree's point names can be long
         head = f"{'covariance':10s} {'method':6s} {'limits':6s} {'':6s}" + "".join(
-            f"{j:>10s}" for j in self.joints
+            f"{j:>{w}s}" for j in self.joints
         )
         lines = [
             f"Median joint-location error (mm), leave-one-subject-out: {self.n_subjects} subjects, "
             f"{self.n_postures} postures" + (f"; {self.data_label}" if self.data_label else ""),
             head,
             f"{'-':10s} {'-':6s} {'-':6s} {'before':6s}"
-            + "".join(f"{v:10.1f}" for v in np.median(self.before, axis=0)),
+            + "".join(f"{v:{w}.1f}" for v in np.median(self.before, axis=0)),
         ]
         by = {(r["covariance"], r["method"], r["limits"], r["joint"]): r for r in self.records}
         variants = list(self.after)
@@ -182,14 +190,14 @@ class StudyResult:
             vals = [by[(cov, method, lim, j)]["after_mm"] for j in self.joints]
             lines.append(
                 f"{cov:10s} {method:6s} {('on' if lim else 'off'):6s} {'after':6s}"
-                + "".join(f"{v:10.1f}" for v in vals)
+                + "".join(f"{v:{w}.1f}" for v in vals)
             )
         lines += ["", "Median reduction of the joint-location error (%)", head]
         for cov, method, lim in variants:
             vals = [by[(cov, method, lim, j)]["reduction_pct"] for j in self.joints]
             lines.append(
                 f"{cov:10s} {method:6s} {('on' if lim else 'off'):6s} {'':6s}"
-                + "".join(f"{v:10.0f}" for v in vals)
+                + "".join(f"{v:{w}.0f}" for v in vals)
             )
         failed = {v: int(self._failed[v]) for v in variants if self._failed.get(v)}
         if failed:
@@ -329,9 +337,10 @@ def loso_study(
     cols = [str(c) for c in frame.columns]
     if subject not in cols:
         raise ValueError(f"Missing subject column {subject!r}: {closest_names(subject, cols)}")
-    for name in link.angle_names:
+    for name, slide in zip(link.coordinate_names, link.is_slide):
         if name not in cols:
-            raise ValueError(f"Missing angle column {name!r} (degrees): {closest_names(name, cols)}")
+            what = f"slide column {name!r} ({link.unit})" if slide else f"angle column {name!r} (degrees)"
+            raise ValueError(f"Missing {what}: {closest_names(name, cols)}")
     point, target_cols = _column_groups(frame, link, point)
     if covariates is None:
         covariates = target_cols + (["stature"] if "stature" in cols else [])
@@ -345,6 +354,13 @@ def loso_study(
     point_cols = [f"{p}_{a}" for p in link.point_names for a in axes]
     has_points = all(c in cols for c in point_cols)
     has_lengths = all(s in cols for s in link.segment_names)
+    if has_points and not has_lengths and link.has_slides:
+        sliding = [s.name for s in link.segments if s.slide_names]
+        raise ValueError(
+            f"Expected segment length columns {list(link.segment_names)} ({link.unit}) for a model with "
+            f"slides: the distance between a sliding joint's points (segments {sliding}) is not its "
+            "segment's length, so the lengths cannot be taken from the joint coordinates"
+        )
     if not (has_points or has_lengths):
         missing = [s for s in link.segment_names if s not in cols]
         raise ValueError(
@@ -353,7 +369,7 @@ def loso_study(
         )
 
     notes: list[str] = []
-    numeric = [*link.angle_names, *target_cols]
+    numeric = [*link.coordinate_names, *target_cols]
     numeric += list(link.segment_names) if has_lengths else []
     numeric += point_cols if has_points else []
     need = list(dict.fromkeys(numeric + covariates + [subject]))
@@ -372,14 +388,16 @@ def loso_study(
     if len(levels) < 2:
         raise ValueError(f"Expected at least 2 subjects in column {subject!r}, got {len(levels)}")
 
-    theta_true = np.deg2rad(data[list(link.angle_names)].to_numpy(dtype=float))
+    from .simulate import _from_table_units
+
+    theta_true = _from_table_units(link, data[list(link.coordinate_names)].to_numpy(dtype=float))
     targets = data[target_cols].to_numpy(dtype=float)
     if has_points:
         true_pts = data[point_cols].to_numpy(dtype=float).reshape(n, link.n_points, link.dim)
     if has_lengths:
         lengths = data[list(link.segment_names)].to_numpy(dtype=float)
     else:
-        lengths = np.linalg.norm(np.diff(true_pts - true_pts[:, :1], axis=1), axis=-1)
+        lengths = np.linalg.norm(true_pts[:, 1:] - true_pts[:, link.parents], axis=-1)
         notes.append("segment lengths taken from the joint coordinates (no length columns)")
     if not has_points:
         true_pts = link.forward(theta_true, lengths)
@@ -387,7 +405,7 @@ def loso_study(
             "true joint coordinates are the forward kinematics of the angles (no coordinate columns)"
         )
     else:
-        true_pts = true_pts - true_pts[:, :1]
+        true_pts = true_pts - (true_pts[:, :1] - link.root_position[: link.dim])
         misfit = np.median(np.linalg.norm(link.forward(theta_true, lengths) - true_pts, axis=-1), axis=0)
         if misfit.max() > CONSISTENCY_MM:
             worst = int(np.argmax(misfit))

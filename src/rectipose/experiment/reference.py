@@ -113,6 +113,11 @@ def reference_posture(linkage: Linkage | None = None) -> ReferencePosture:
     from ..models import seated_reach
 
     link = seated_reach() if linkage is None else linkage
+    if isinstance(link, Linkage) and not link.is_serial_rotational:
+        raise ValueError(
+            "Expected the paper's serial chain of angles (the seated reach: its schemes give SDs to "
+            f"angles in a chain rooted at the origin), got {link!r}"
+        )
     missing = [p for p in link.point_names if p not in VEHICLE_POINTS]
     if missing or link.dim != 3:
         raise ValueError(
