@@ -108,3 +108,30 @@ def random_tree(
         else:
             kw["root_rotation"] = Rotation.random(random_state=rng).as_matrix()
     return Linkage(segments, root="pt0", dim=dim, **kw)
+
+
+#: The drive demo's prior as table SDs: degrees for angles, mm for the pelvis slides (0: at the H-point).
+DRIVE_SD = {"*": 5.0, "pelvis_tilt": 2.0, "pelvis_list": 2.0, "pelvis_rotation": 2.0,
+            "pelvis_tx": 0.0, "pelvis_ty": 0.0, "pelvis_tz": 0.0}
+
+
+def drive_table(n: int, seed: int = 1):
+    """n perturbed seated-driver predictions of whole_body() as a table: one column per coordinate
+    (degrees; slides mm) and the drive demo's targets as columns, partial ones as only the axes fixed
+    (right_ball: y, z; left_heel: y). Returns (body, frame)."""
+    import pandas as pd
+
+    from rectipose.demos import drive
+
+    body, reference, _, cov = drive.setup()
+    rng = np.random.default_rng(seed)
+    sd = np.sqrt(np.diag(cov))
+    theta = np.clip(reference + rng.normal(size=(n, body.dof)) * sd, body.limits[:, 0], body.limits[:, 1])
+    values = np.where(body.is_slide, theta, np.rad2deg(theta))
+    frame = pd.DataFrame(values, columns=list(body.coordinate_names))
+    frame.insert(0, "row", np.arange(n))
+    for point, goal in drive.targets().items():
+        items = goal.items() if isinstance(goal, dict) else zip("xyz", goal)
+        for axis, value in items:
+            frame[f"{point}_target_{axis}"] = float(value)
+    return body, frame

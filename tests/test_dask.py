@@ -97,3 +97,28 @@ def test_string_columns_have_the_pandas_dtypes(client):
     fwd = client.compute(forward_frame(ddf.drop(columns=["hand_target_x"]), REACH)).result()
     ref_fwd = forward_frame(df.drop(columns=["hand_target_x"]), REACH)
     pd.testing.assert_frame_equal(fwd, ref_fwd, check_dtype=True)
+
+
+def test_whole_body_tree_with_partial_targets_on_dask(client):
+    """A whole-body tree (slides in mm, 12 constraint rows on five points of four branches, two of them
+    partial, by the target columns present): the Dask result equals the pandas one exactly, a row with
+    a missing value flagged the same way, and a frame without the partial columns leaves them free."""
+    from _linkages import DRIVE_SD, drive_table
+
+    body, df = drive_table(8)
+    df.loc[5, "left_heel_target_y"] = np.nan
+    for frame in (df, df.drop(columns=["left_heel_target_y", "right_ball_target_z"])):
+        ddf = dd.from_pandas(frame, npartitions=3)
+        out = rectify_frame(ddf, "whole-body", sd=DRIVE_SD, method="exact", limits=True)
+        assert isinstance(out, dd.DataFrame)
+        ref = rectify_frame(frame, "whole-body", sd=DRIVE_SD, method="exact", limits=True)
+        assert out.dtypes.equals(ref.dtypes)
+        got = client.compute(out).result()
+        pd.testing.assert_frame_equal(got, ref, check_exact=True)
+        ok = got["status"] == "ok"
+        for col in [c for c in frame.columns if "_target_" in c]:
+            point = col.replace("_target_", "_")
+            np.testing.assert_allclose(got.loc[ok, point], frame.loc[ok, col], atol=1e-6)
+        assert "left_heel_target_y" not in frame or got.loc[5, "status"] == "missing value"
+    assert ok.all() and np.max(np.abs(got["left_heel_y"] + 500.0)) > 1.0  # no longer held on the floor
+    assert got[[f"{s}_rectified" for s in body.slide_names]].eq(0.0).all().all()  # mm, SD 0: at the H-point
