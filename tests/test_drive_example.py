@@ -149,3 +149,11 @@ def test_script_runs_from_the_command_line(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "figs" / "drive.png").stat().st_size > 10_000
     assert all(float(r[3]) < 1e-6 for r in _miss_rows(proc.stdout))
+
+
+def test_unwritable_out_is_refused_before_any_work(tmp_path, capsys):
+    """drive.png that is a directory in --out: one line, exit 2, nothing printed (checked first)."""
+    (tmp_path / "drive.png").mkdir()
+    assert main(["demo", "drive", "--out", str(tmp_path)]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err.count("\n") == 1 and "drive.png" in captured.err

@@ -441,10 +441,13 @@ def run(
     Raises
     ------
     ValueError
-        If ``out`` is not a usable directory or ``method`` is unknown (before any work).
+        If ``out`` is not a usable directory (a file, no parent directory, not
+        writable, ``drive.png`` in it a directory) or ``method`` is unknown
+        (before any work).
     ImportError
         If ``plot`` and matplotlib is not installed (before any work).
     """
+    from .._output import check_output
     from .._validation import check_name
 
     check_name(method, METHODS, "method")
@@ -452,6 +455,7 @@ def run(
         import matplotlib  # noqa: F401 - before any work: the figure needs it
 
         out = check_out(out)
+        check_output(os.path.join(out, "drive.png"), "drive.png")  # writable, not a directory
     body, reference, prediction, cov = setup()
     target = targets()
     res = rectify(body, prediction, target, cov, method=method, limits=True, backend="numpy")
