@@ -40,7 +40,7 @@ __all__ = [
 
 #: Submodules reachable as ``rectipose.<name>`` after a plain ``import rectipose``, imported on
 #: first access (pandas, matplotlib and the experiment's reference data are not needed to rectify).
-_LAZY_SUBMODULES = ("experiment", "fitting", "plot", "predict", "simulate", "study", "tables")
+_LAZY_SUBMODULES = ("demos", "experiment", "fitting", "plot", "predict", "simulate", "study", "tables")
 
 
 def __dir__() -> list[str]:

@@ -6,4 +6,6 @@
 
 from __future__ import annotations
 
+from . import drive  # light: numpy and the model (matplotlib only when it draws)
+
 __all__ = ["drive"]
