@@ -155,3 +155,8 @@ def test_reproduce_refuses_a_tree_naming_why():
             reference_posture(link)
         with pytest.raises(ValueError, match="serial chain of angles"):
             reproduce(trials=2, linkage=link, n_boot=10)
+
+
+def test_simulate_without_a_posture_model_for_another_linkage_says_so():
+    with pytest.raises(ValueError, match="Expected posture=.*'whole-body'.*seated reach"):
+        simulate(2, 2, linkage=whole_body())

@@ -515,6 +515,11 @@ def simulate(
         raise ValueError(f"Expected a 3-D Linkage as linkage, got {link!r}")
     anthro = Anthropometry() if anthropometry is None else anthropometry
     anthro.check()
+    if posture is None and set(link.coordinate_names) != set(NEUTRAL_DEG):
+        raise ValueError(
+            "Expected posture= (a PostureModel keyed by this linkage's coordinates: degrees, slides in "
+            f"{link.unit}) for linkage {link.name!r}: the default behaviour is the seated reach's"
+        )
     post = PostureModel() if posture is None else posture
     reg = ReachRegion() if region is None else region
     jpoint = link.point_index(point)
