@@ -160,3 +160,14 @@ def test_reproduce_refuses_a_tree_naming_why():
 def test_simulate_without_a_posture_model_for_another_linkage_says_so():
     with pytest.raises(ValueError, match="Expected posture=.*'whole-body'.*seated reach"):
         simulate(2, 2, linkage=whole_body())
+
+
+@pytest.mark.parametrize("model", ["whole-body", str(TOML)])
+def test_cli_simulate_with_a_tree_model_is_one_line_exit_2_naming_why(tmp_path, capsys, model):
+    """`rectipose simulate --model whole-body`: the simulated behaviour is the seated reach's; one line
+    that says so and where to go instead, exit 2, nothing written."""
+    out = tmp_path / "pop.csv"
+    assert main(["simulate", "--model", model, "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--model" in err and "seated reach" in err and "simulate(linkage=" in err
+    assert not out.exists()

@@ -32,6 +32,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="probability that a subject is female (default 0.5)",
     )
     p.add_argument(
+        "--model",
+        default="seated-reach",
+        help="the model (default seated-reach); the simulated behaviour is the seated reach's, so another "
+        "model must have its angles (no slides): for a tree such as whole-body, call "
+        "rectipose.simulate.simulate(linkage=..., posture=..., region=...) in Python",
+    )
+    p.add_argument(
         "-o",
         "--output",
         required=True,
@@ -44,15 +51,23 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Simulate and write the population table."""
     from .._output import check_output
-    from ..simulate import TABLE_SUFFIXES, Anthropometry, simulate, write_table
+    from ..models.spec import load_model
+    from ..simulate import NEUTRAL_DEG, TABLE_SUFFIXES, Anthropometry, simulate, write_table
     from . import UsageError
 
     if args.subjects < 1 or args.targets < 1:
         raise UsageError(f"Expected --subjects and --targets >= 1, got {args.subjects} and {args.targets}")
     if args.output != "-":
         check_output(args.output, "an output file", TABLE_SUFFIXES)  # before any work
+    linkage = load_model(args.model)
+    if set(linkage.coordinate_names) != set(NEUTRAL_DEG):
+        raise UsageError(
+            f"Expected --model with the seated reach's angles {list(NEUTRAL_DEG)}, got {args.model!r} with "
+            f"{linkage.dof} coordinates: the simulated behaviour is the seated reach's; for another model "
+            "call rectipose.simulate.simulate(linkage=..., posture=..., region=...) in Python"
+        )
     anthro = Anthropometry(female_fraction=args.female_fraction)
-    pop = simulate(args.subjects, args.targets, seed=args.seed, anthropometry=anthro)
+    pop = simulate(args.subjects, args.targets, seed=args.seed, linkage=linkage, anthropometry=anthro)
     frame = pop.to_frame()
     if args.output == "-":
         frame.to_csv(sys.stdout, index=False)
