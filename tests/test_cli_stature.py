@@ -92,3 +92,12 @@ def test_stature_for_a_model_without_one_is_one_line_exit_2(tmp_path, capsys, ki
     assert repr(spec) in err
     assert not out.exists()
     one_line_exit_2(capsys, ["models", spec, "--stature", "1700"], "--stature")
+
+
+def test_rectify_motion_takes_stature_too(tmp_path, capsys):
+    """rectify-motion shares the model options: --stature with a model file is refused the same way."""
+    out = tmp_path / "out.csv"
+    argv = ["rectify-motion", "-", "-o", str(out), "-m", "planar:300,250", "--stature", "1700",
+            "--time-scale", "0.1"]
+    one_line_exit_2(capsys, argv, "--stature", "'planar:300,250'")
+    assert not out.exists()
