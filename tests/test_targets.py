@@ -262,7 +262,10 @@ def test_bad_rows_are_flagged_and_residual_is_the_norm_over_all_rows(rng):
     assert res.status.tolist() == ["ok", "missing value", "out of reach", "ok"]
     values = np.concatenate([target["elbow"]["y"][:, None], target["hand"]], axis=1)
     miss = constraint(REACH, ROWS)[0](res.theta) - values
-    np.testing.assert_allclose(res.residual[[0, 2, 3]], np.linalg.norm(miss[[0, 2, 3]], axis=1), rtol=1e-12)
+    # (to rounding: the compiled kernels, which solve partial targets too, sum the rows in their own order)
+    np.testing.assert_allclose(
+        res.residual[[0, 2, 3]], np.linalg.norm(miss[[0, 2, 3]], axis=1), rtol=1e-12, atol=1e-10 * REACH.scale
+    )
     assert np.isnan(res.residual[1])
     with pytest.raises(RectificationError):
         rectify(REACH, pred, target, COV, method="exact", strict=True)
@@ -274,16 +277,22 @@ def test_bad_rows_are_flagged_and_residual_is_the_norm_over_all_rows(rng):
     assert one.residual == pytest.approx(np.linalg.norm(miss), rel=1e-12)
 
 
-def test_compiled_path_declines_partial_targets_and_keeps_several_full_points():
-    """The kernels constrain whole points: a partial target is left to NumPy, several full points are not."""
+def test_compiled_path_serves_partial_targets_and_several_full_points():
+    """The kernels take constraint rows as (point, axis) pairs: a partial target is one row per given axis."""
     theta = np.tile(TRUE, (3, 1))
     pts = REACH.forward(TRUE)
-    assert (
-        fast._prepare(REACH, theta, {"elbow": {"y": 250.0}, "hand": pts[HAND]}, COV, None, None, None) is None
-    )
-    prep = fast._prepare(REACH, theta, {"elbow": pts[ELBOW], "hand": pts[HAND]}, COV, None, None, None)
+    prep = fast._prepare(REACH, theta, {"elbow": {"y": 250.0}, "hand": pts[HAND]}, COV, None, None, None)
     assert prep is not None and prep.point_idx.tolist() == [ELBOW, HAND]
-    # precompile takes a partial target (the reference validates it) and says no kernel serves it
+    assert prep.rows.tolist() == [[0, 1], [1, 0], [1, 1], [1, 2]]
+    np.testing.assert_array_equal(prep.targets, [[250.0, *pts[HAND]]])
+    prep = fast._prepare(REACH, theta, {"elbow": {"z": 1.0, "X": 2.0}}, COV, None, None, None)
+    assert prep.rows.tolist() == [[0, 0], [0, 2]] and prep.targets.tolist() == [[2.0, 1.0]]
+    prep = fast._prepare(REACH, theta, {"elbow": pts[ELBOW], "hand": pts[HAND]}, COV, None, None, None)
+    assert prep is not None and prep.point_idx.tolist() == [ELBOW, HAND] and prep.point_axes is None
+    # bad axes are the reference's to report
+    assert fast._prepare(REACH, theta, {"elbow": {"w": 1.0}}, COV, None, None, None) is None
+    assert fast._prepare(REACH, theta, {"elbow": {"x": 1.0, "X": 2.0}}, COV, None, None, None) is None
+    # precompile takes a partial target (the reference validates it); no kernel is generated for it
     assert rectipose.precompile(REACH, {"elbow": {"y": 250.0}}, COV, method="exact") is False
     with pytest.raises(ValueError, match="Unknown axis 'w'"):
         rectipose.precompile(REACH, {"elbow": {"w": 250.0}}, COV)

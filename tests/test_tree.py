@@ -477,8 +477,9 @@ def test_problem_hessian_of_a_sliding_tree_matches_differences():
     np.testing.assert_allclose(got, fd, rtol=0, atol=1e-5 * legs.scale)
 
 
-def test_fast_path_declines_trees_slides_and_placed_roots():
-    """backend='auto' gives the NumPy answer on a tree; backend='numba' raises a ValueError saying why."""
+def test_fast_path_serves_trees_slides_and_placed_roots():
+    """A floating tree and a placed root are served by the kernels (backend='numba' computes them),
+    with the NumPy reference's answers; tests/test_fast_tree.py checks the kernels in depth."""
     from rectipose.rectify.fast import precompile, rectify_fast, unserved
 
     legs = floating_tree()
@@ -489,21 +490,27 @@ def test_fast_path_declines_trees_slides_and_placed_roots():
     pts = legs.forward(theta + 0.05)
     target = {"left_knee": pts[:, 3], "right_knee": pts[:, 5]}
     cov = np.diag(np.where(legs.is_slide, 100.0, 0.05))
-    assert rectify_fast(legs, theta, target, cov) is None
+    assert unserved(legs) == ""
     for method in ("paper", "exact"):
-        auto = rectify(legs, theta, target, cov, method=method)
+        fast = rectify_fast(legs, theta, target, cov, method=method, max_iter=50)
+        assert fast is not None and fast._extra["backend"] == "numba"
+        numba = rectify(legs, theta, target, cov, method=method, backend="numba")
         ref = rectify(legs, theta, target, cov, method=method, backend="numpy")
-        np.testing.assert_array_equal(auto.theta, ref.theta)
-        np.testing.assert_array_equal(auto.status, ref.status)
-    with pytest.raises(
-        ValueError, match=r"backend='numba'.*a tree \(2 leaves\).*slides.*backend='auto' or 'numpy'"
-    ):
-        rectify(legs, theta, target, cov, backend="numba")
+        assert numba._extra["backend"] == "numba" and numba._extra["fallback_rows"] < 50
+        np.testing.assert_allclose(numba.theta, ref.theta, rtol=0, atol=1e-10 * legs.scale)
+        np.testing.assert_array_equal(numba.status, ref.status)
     arm = rectipose.models.seated_reach()
     assert unserved(arm) == ""
     placed = Linkage(arm.segments, root=arm.root, root_position=[1.0, 0.0, 0.0])
-    assert "placed root" in unserved(placed)
-    assert precompile(legs, target, cov) is False
+    assert unserved(placed) == ""
+    th = np.deg2rad([-15.0, 2.0, 10.0, 45.0, 10.0, 30.0, 70.0])
+    goal = placed.forward(th + 0.05)[-1]
+    got = rectify(placed, th, goal, backend="numba")
+    ref = rectify(placed, th, goal, backend="numpy")
+    assert got._extra["backend"] == "numba" and got._extra["fallback_rows"] == 0
+    np.testing.assert_allclose(got.theta, ref.theta, rtol=0, atol=1e-10)
+    assert unserved(object()) != ""
+    assert precompile(legs, target, cov) is False  # no generated kernel for a tree: the generic one serves
 
 
 def test_fit_angles_on_a_placed_branching_tree():

@@ -85,7 +85,6 @@ _MAX_BACKTRACK = 40
 _CONVEX_EIG = 1e-8
 
 
-
 def _cache_probe() -> None:
     """A function of this file, for asking where Numba would cache this file's kernels."""
 
@@ -228,6 +227,15 @@ def _turn_columns(n, R, S, C, sk, sg, u, v):
         R[(6 + v) * B + b] = c * y2 - s * x2
 
 
+@njit(inline="always", cache=_CACHE, fastmath=_FM)
+def _copy_frame(n, SRC, so, DST, do):
+    """``DST[do : do + 9 rows] = SRC[so : so + 9 rows]`` (a frame of 9 rows of ``BLOCK``)."""
+    B = BLOCK
+    for x in range(9):
+        for b in range(n):
+            DST[do + x * B + b] = SRC[so + x * B + b]
+
+
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
 def _forward(
     n,
@@ -238,6 +246,7 @@ def _forward(
     R,
     P,
     W,
+    F,
     want_axes,
     n_seg_used,
     axis_code,
@@ -246,25 +255,41 @@ def _forward(
     has_offset,
     offsets,
     directions,
+    tree,
+    slide,
+    root,
 ):
-    """Points P (3 per point) and world axes W (3 per angle) of the block, as ``kinematics.chain``."""
+    """Points P (3 per point) and world axes W (3 per coordinate) of the block, as ``kinematics.chain``.
+
+    One pass from the root outwards. ``R`` is the frame being built; a segment
+    whose parent is not the previous segment's distal point starts from the
+    frame saved for its parent (in ``F``, slot ``tree[i, 1]``, or the root's
+    for ``-2``), and a point that later segments branch from has its frame
+    saved (slot ``tree[i, 2]``). Slides (``slide[k]``) move the joint origin,
+    held at row ``tree[i, 3]`` of ``P`` (the parent point where the segment
+    has none), along their world axis before the segment's rotations. The
+    world axes of slides are computed whatever ``want_axes`` says.
+    """
     dof = axis_code.shape[0]
     _sincos_block(n, dof, TH, S, C)
     B = BLOCK
-    for b in range(n):
-        R[0 * B + b] = 1.0
-        R[1 * B + b] = 0.0
-        R[2 * B + b] = 0.0
-        R[3 * B + b] = 0.0
-        R[4 * B + b] = 1.0
-        R[5 * B + b] = 0.0
-        R[6 * B + b] = 0.0
-        R[7 * B + b] = 0.0
-        R[8 * B + b] = 1.0
-        P[0 * B + b] = 0.0
-        P[1 * B + b] = 0.0
-        P[2 * B + b] = 0.0
+    for x in range(9):
+        v = root[x // 3, x % 3]
+        for b in range(n):
+            R[x * B + b] = v
+    for x in range(3):
+        v = root[3, x]
+        for b in range(n):
+            P[x * B + b] = v
     for i in range(n_seg_used):
+        load = tree[i, 1]
+        if load >= 0:
+            _copy_frame(n, F, 9 * load * B, R, 0)
+        elif load == -2:
+            for x in range(9):
+                v = root[x // 3, x % 3]
+                for b in range(n):
+                    R[x * B + b] = v
         if has_offset[i]:
             o00, o01, o02 = offsets[i, 0, 0], offsets[i, 0, 1], offsets[i, 0, 2]
             o10, o11, o12 = offsets[i, 1, 0], offsets[i, 1, 1], offsets[i, 1, 2]
@@ -282,11 +307,12 @@ def _forward(
                 R[6 * B + b] = c0 * o00 + c1 * o10 + c2 * o20
                 R[7 * B + b] = c0 * o01 + c1 * o11 + c2 * o21
                 R[8 * B + b] = c0 * o02 + c1 * o12 + c2 * o22
+        p0 = 3 * tree[i, 0] * B
         for k in range(seg_start[i], seg_start[i + 1]):
             code = axis_code[k]
             sk = k * B
-            if want_axes:
-                wk = 3 * k * B
+            wk = 3 * k * B
+            if want_axes or slide[k] != 0:
                 if code < 6:
                     col = code % 3
                     sg = 1.0 if code < 3 else -1.0
@@ -300,7 +326,14 @@ def _forward(
                         o = 3 * x * B
                         for b in range(n):
                             W[wk + x * B + b] = R[o + b] * a0 + R[o + B + b] * a1 + R[o + 2 * B + b] * a2
-            if code == 6:
+            if slide[k] != 0:
+                # the joint origin moves along the slide's world axis (kinematics.chain's order)
+                q = 3 * tree[i, 3] * B
+                for x in range(3):
+                    for b in range(n):
+                        P[q + x * B + b] = P[p0 + x * B + b] + TH[sk + b] * W[wk + x * B + b]
+                p0 = q
+            elif code == 6:
                 x, y, z = axes[k, 0], axes[k, 1], axes[k, 2]
                 for b in range(n):
                     s = S[sk + b]
@@ -338,7 +371,6 @@ def _forward(
                 else:
                     _turn_columns(n, R, S, C, sk, sg, 0, 1)
         d0, d1, d2 = directions[i, 0], directions[i, 1], directions[i, 2]
-        p0 = 3 * i * B
         p1 = 3 * (i + 1) * B
         lo = i * B
         for b in range(n):
@@ -348,13 +380,22 @@ def _forward(
             P[p1 + 2 * B + b] = P[p0 + 2 * B + b] + ln * (
                 R[6 * B + b] * d0 + R[7 * B + b] * d1 + R[8 * B + b] * d2
             )
+        save = tree[i, 2]
+        if save >= 0:
+            _copy_frame(n, R, 0, F, 9 * save * B)
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
-def _point_jacobians(n, P, W, seg_of, point_idx, J3):
-    """3-D Jacobians of the constrained points: ``J3[((q * dof + k) * 3 + x) * BLOCK + b]``."""
+def _point_jacobians(n, P, W, lever, slide, moves, point_idx, J3):
+    """3-D Jacobians of the constrained points: ``J3[((q * dof + k) * 3 + x) * BLOCK + b]``.
+
+    Column ``k`` of point ``j``: zero where ``moves[j, k]`` is 0 (the
+    coordinate is not on the path to the root), the world axis for a slide,
+    ``w_k x (P_j - o_k)`` for an angle, with the joint origin ``o_k`` at row
+    ``lever[k]`` of ``P``.
+    """
     B = BLOCK
-    dof = seg_of.shape[0]
+    dof = lever.shape[0]
     for q in range(point_idx.shape[0]):
         j = point_idx[q]
         pj = 3 * j * B
@@ -362,15 +403,19 @@ def _point_jacobians(n, P, W, seg_of, point_idx, J3):
             jx = (q * dof + k) * 3 * B
             jy = jx + B
             jz = jx + 2 * B
-            i = seg_of[k]
-            if i >= j:
+            wk = 3 * k * B
+            if moves[j, k] == 0:
                 for b in range(n):
                     J3[jx + b] = 0.0
                     J3[jy + b] = 0.0
                     J3[jz + b] = 0.0
+            elif slide[k] != 0:
+                for b in range(n):
+                    J3[jx + b] = W[wk + b]
+                    J3[jy + b] = W[wk + B + b]
+                    J3[jz + b] = W[wk + 2 * B + b]
             else:
-                pk = 3 * i * B
-                wk = 3 * k * B
+                pk = 3 * lever[k] * B
                 for b in range(n):
                     lx = P[pj + b] - P[pk + b]
                     ly = P[pj + B + b] - P[pk + B + b]
@@ -384,29 +429,30 @@ def _point_jacobians(n, P, W, seg_of, point_idx, J3):
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
-def _constraint(n, P, TG, point_idx, dim, CC, MISS):
-    """Constraint rows ``c = f - x_e`` (``CC[r * BLOCK + b]``) and their norm."""
+def _constraint(n, P, TG, point_idx, rows, CC, MISS):
+    """Constraint rows ``c = f - x_e`` (``CC[r * BLOCK + b]``) and their norm.
+
+    Row ``r`` is coordinate ``rows[r, 1]`` of constrained point ``rows[r, 0]``
+    (an index into ``point_idx``).
+    """
     B = BLOCK
     for b in range(n):
         MISS[b] = 0.0
-    for q in range(point_idx.shape[0]):
-        pj = 3 * point_idx[q] * B
-        for x in range(dim):
-            r = (q * dim + x) * B
-            for b in range(n):
-                v = P[pj + x * B + b] - TG[r + b]
-                CC[r + b] = v
-                MISS[b] += v * v
+    for r in range(rows.shape[0]):
+        pj = (3 * point_idx[rows[r, 0]] + rows[r, 1]) * B
+        o = r * B
+        for b in range(n):
+            v = P[pj + b] - TG[o + b]
+            CC[o + b] = v
+            MISS[b] += v * v
     for b in range(n):
         MISS[b] = math.sqrt(MISS[b])
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
-def _row_jac(r, k, dim, dof):
-    """Offset of constraint row ``r``, angle ``k`` in ``J3``."""
-    q = r // dim
-    x = r - q * dim
-    return ((q * dof + k) * 3 + x) * BLOCK
+def _row_jac(r, k, rows, dof):
+    """Offset of constraint row ``r``, coordinate ``k`` in ``J3``."""
+    return ((rows[r, 0] * dof + k) * 3 + rows[r, 1]) * BLOCK
 
 
 # ---------------------------------------------------------------------------- small linear algebra
@@ -914,7 +960,7 @@ def _paper_step2(n, dof, J3, CC, JS, G, ST, IT, TH, D):
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
-def _paper_step_general(n, m, dof, dim, J3, CC, cov, JS, GR, GL, OK, RB, Y, ST, IT, TH, D, ACC):
+def _paper_step_general(n, m, dof, rows, J3, CC, cov, JS, GR, GL, OK, RB, Y, ST, IT, TH, D, ACC):
     """One paper update for any number of constraint rows (several points)."""
     B = BLOCK
     for r in range(m):
@@ -925,7 +971,7 @@ def _paper_step_general(n, m, dof, dim, J3, CC, cov, JS, GR, GL, OK, RB, Y, ST, 
             for ll in range(dof):
                 v = cov[ll, k]
                 if v != 0.0:
-                    jl = _row_jac(r, ll, dim, dof)
+                    jl = _row_jac(r, ll, rows, dof)
                     for b in range(n):
                         JS[o + b] += J3[jl + b] * v
     for r in range(m):
@@ -935,7 +981,7 @@ def _paper_step_general(n, m, dof, dim, J3, CC, cov, JS, GR, GL, OK, RB, Y, ST, 
                 GR[o + b] = 0.0
             for k in range(dof):
                 js = (r * dof + k) * B
-                jk = _row_jac(s, k, dim, dof)
+                jk = _row_jac(s, k, rows, dof)
                 for b in range(n):
                     GR[o + b] += JS[js + b] * J3[jk + b]
     for b in range(n):
@@ -983,11 +1029,16 @@ def paper_rows(
     axis_code,
     axes,
     seg_start,
-    seg_of,
+    lever,
     has_offset,
     offsets,
     directions,
+    tree,
+    slide,
+    moves,
+    root,
     point_idx,
+    rows,
     dim,
     max_iter,
     th_out,
@@ -1014,8 +1065,13 @@ def paper_rows(
     n, dof = theta0.shape
     nseg = directions.shape[0]
     npts = nseg + 1
+    npx = npts  # rows of P: the points, then the joint origins of segments with slides
+    nf = 0  # frames saved for the points that segments branch from
+    for i in range(nseg):
+        npx = max(npx, tree[i, 3] + 1)
+        nf = max(nf, tree[i, 2] + 1)
     nq = point_idx.shape[0]
-    m = nq * dim
+    m = rows.shape[0]
     B = BLOCK
     # runtime values (not literals) so that every helper is compiled for one signature only
     one = np.int64(1)
@@ -1024,7 +1080,7 @@ def paper_rows(
     # one workspace allocation, carved into the block's arrays: each starts on a 4 KiB boundary
     # plus a distinct cache-line offset (no 4K aliasing between arrays, see the module docstring)
     total = (
-        _chain_workspace_size(dof, npts, nq, m, nseg)
+        _chain_workspace_size(dof, npx, nq, m, nseg)
         + (m * B)
         + (B)
         + (B)
@@ -1035,9 +1091,10 @@ def paper_rows(
         + (B)
         + (m * B)
         + (3 * B)
+        + (max(9 * nf, 1) * B)
     )
-    ws = np.empty(total + 1024 * 24)
-    TH, TH0, S, C, R, P, W, J3, TG, LN, SC, TOL, ST, IT, o = _chain_workspace(ws, dof, npts, nq, m, nseg)
+    ws = np.empty(total + 1024 * 25)
+    TH, TH0, S, C, R, P, W, J3, TG, LN, SC, TOL, ST, IT, o = _chain_workspace(ws, dof, npx, nq, m, nseg)
     CC, o = _carve(ws, o, m * B, 15)
     MISS, o = _carve(ws, o, B, 16)
     MISS[:] = 0.0
@@ -1050,6 +1107,7 @@ def paper_rows(
     RB, o = _carve(ws, o, B, 22)
     Y, o = _carve(ws, o, m * B, 23)
     D, o = _carve(ws, o, 3 * B, 24)
+    F, o = _carve(ws, o, max(9 * nf, 1) * B, 25)
     assert o <= ws.shape[0]
     ROW = np.zeros(B, dtype=np.int64)
     ACC = np.empty(B)
@@ -1079,7 +1137,7 @@ def paper_rows(
             MISS,
             one,
             P,
-            3 * npts,
+            3 * npx,
             MPREV,
             one,
             D,
@@ -1097,6 +1155,7 @@ def paper_rows(
                 R,
                 P,
                 W,
+                F,
                 with_axes,
                 nseg,
                 axis_code,
@@ -1105,8 +1164,11 @@ def paper_rows(
                 has_offset,
                 offsets,
                 directions,
+                tree,
+                slide,
+                root,
             )
-            _constraint(na, P, TG, point_idx, dim, CC, MISS)
+            _constraint(na, P, TG, point_idx, rows, CC, MISS)
             active = _decide_miss(na, max_iter, MISS, MPREV, TOL, SC, IT, ST)
             if active == 0:
                 break
@@ -1114,17 +1176,17 @@ def paper_rows(
                 # the postures that just finished keep their results behind the active ones
                 na = _compact(
                     na, ST, ROW, TH, dof, TH0, dof, TG, m, LN, nseg, SC, one, TOL, one, IT, one, MISS, one,
-                    P, 3 * npts, MPREV, one, W, 3 * dof, CC, m,
+                    P, 3 * npx, MPREV, one, W, 3 * dof, CC, m,
                 )  # fmt: skip
-            _point_jacobians(na, P, W, seg_of, point_idx, J3)
-            if nq == 1 and dim == 3:
+            _point_jacobians(na, P, W, lever, slide, moves, point_idx, J3)
+            if nq == 1 and dim == 3 and m == 3:
                 _weighted_rows(na, 3, dof, J3, cov, diag, JS)
                 _paper_step3(na, dof, J3, CC, JS, GR, ST, IT, TH, D)
-            elif nq == 1 and dim == 2:
+            elif nq == 1 and dim == 2 and m == 2:
                 _weighted_rows(na, 2, dof, J3, cov, diag, JS)
                 _paper_step2(na, dof, J3, CC, JS, GR, ST, IT, TH, D)
             else:
-                _paper_step_general(na, m, dof, dim, J3, CC, cov, JS, GR, GL, OK, RB, Y, ST, IT, TH, D, ACC)
+                _paper_step_general(na, m, dof, rows, J3, CC, cov, JS, GR, GL, OK, RB, Y, ST, IT, TH, D, ACC)
             na = _compact(
                 na,
                 ST,
@@ -1146,7 +1208,7 @@ def paper_rows(
                 MISS,
                 one,
                 P,
-                3 * npts,
+                3 * npx,
                 MPREV,
                 one,
                 D,
@@ -1201,7 +1263,7 @@ def _theta_of(n, dof, TH0, Z, l_row, l_col, l_val, TH):
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
-def _whiten(n, m, dof, rank, dim, J3, l_row, l_col, l_val, l_diag, G):
+def _whiten(n, m, dof, rank, rows, J3, l_row, l_col, l_val, l_diag, G):
     """``G = J L`` (``G[(r * rank + s) * BLOCK + b]``)."""
     B = BLOCK
     if l_diag:
@@ -1209,7 +1271,7 @@ def _whiten(n, m, dof, rank, dim, J3, l_row, l_col, l_val, l_diag, G):
             for s in range(rank):
                 v = l_val[s]
                 o = (r * rank + s) * B
-                j = _row_jac(r, l_row[s], dim, dof)
+                j = _row_jac(r, l_row[s], rows, dof)
                 for b in range(n):
                     G[o + b] = J3[j + b] * v
         return
@@ -1221,7 +1283,7 @@ def _whiten(n, m, dof, rank, dim, J3, l_row, l_col, l_val, l_diag, G):
         for e in range(l_row.shape[0]):
             v = l_val[e]
             o = (r * rank + l_col[e]) * B
-            j = _row_jac(r, l_row[e], dim, dof)
+            j = _row_jac(r, l_row[e], rows, dof)
             for b in range(n):
                 G[o + b] += J3[j + b] * v
 
@@ -1285,38 +1347,49 @@ def _norm(n, rows, X, OUT):
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
-def _hessian(n, dof, dim, point_idx, seg_of, W, J3, LAM, AX, H):
+def _hessian(n, dof, dim, point_idx, rows, slide, moves, W, J3, LAM, L3, AX, H):
     """``H[k, l] = sum_i lam_i d2 c_i / dq_k dq_l`` (``kinematics.point_hessian_dot``), full matrix.
 
     For ``k <= l``: ``(lam x w_k) . J_l`` summed over the constrained points,
-    zero where angle ``k`` does not move the point; mirrored below.
+    zero where coordinate ``k`` does not move the point or is a slide (and
+    where ``l`` does not move it: ``J_l`` is zero); mirrored below. A point's
+    multiplier ``lam`` (3 rows of ``L3``) holds its rows' multipliers and zero
+    for its unconstrained axes.
     """
     B = BLOCK
     for q in range(point_idx.shape[0]):
         j = point_idx[q]
-        lx = (q * dim) * B
-        ly = (q * dim + 1) * B
-        lz = (q * dim + 2) * B
+        for x in range(3):
+            for b in range(n):
+                L3[x * B + b] = 0.0
+        for r in range(rows.shape[0]):
+            if rows[r, 0] == q:
+                x = rows[r, 1]
+                for b in range(n):
+                    L3[x * B + b] = LAM[r * B + b]
+        lx = 0
+        ly = B
+        lz = 2 * B
         for k in range(dof):
             wk = 3 * k * B
             a = 3 * k * B
             if dim == 3:
                 for b in range(n):
-                    AX[a + b] = LAM[ly + b] * W[wk + 2 * B + b] - LAM[lz + b] * W[wk + B + b]
-                    AX[a + B + b] = LAM[lz + b] * W[wk + b] - LAM[lx + b] * W[wk + 2 * B + b]
-                    AX[a + 2 * B + b] = LAM[lx + b] * W[wk + B + b] - LAM[ly + b] * W[wk + b]
+                    AX[a + b] = L3[ly + b] * W[wk + 2 * B + b] - L3[lz + b] * W[wk + B + b]
+                    AX[a + B + b] = L3[lz + b] * W[wk + b] - L3[lx + b] * W[wk + 2 * B + b]
+                    AX[a + 2 * B + b] = L3[lx + b] * W[wk + B + b] - L3[ly + b] * W[wk + b]
             else:
                 for b in range(n):
-                    AX[a + b] = LAM[ly + b] * W[wk + 2 * B + b]
-                    AX[a + B + b] = -LAM[lx + b] * W[wk + 2 * B + b]
-                    AX[a + 2 * B + b] = LAM[lx + b] * W[wk + B + b] - LAM[ly + b] * W[wk + b]
+                    AX[a + b] = L3[ly + b] * W[wk + 2 * B + b]
+                    AX[a + B + b] = -L3[lx + b] * W[wk + 2 * B + b]
+                    AX[a + 2 * B + b] = L3[lx + b] * W[wk + B + b] - L3[ly + b] * W[wk + b]
         for k in range(dof):
             a = 3 * k * B
-            moves = seg_of[k] < j
+            turns = moves[j, k] != 0 and slide[k] == 0
             for ll in range(k, dof):
                 o = (k * dof + ll) * B
                 jl = (q * dof + ll) * 3 * B
-                if q == 0 and not moves:
+                if q == 0 and not (turns and moves[j, ll] != 0):
                     for b in range(n):
                         H[o + b] = 0.0
                 elif q == 0:
@@ -1326,7 +1399,7 @@ def _hessian(n, dof, dim, point_idx, seg_of, W, J3, LAM, AX, H):
                             + AX[a + B + b] * J3[jl + B + b]
                             + AX[a + 2 * B + b] * J3[jl + 2 * B + b]
                         )
-                elif moves:
+                elif turns and moves[j, ll] != 0:
                     for b in range(n):
                         H[o + b] += (
                             AX[a + b] * J3[jl + b]
@@ -2031,11 +2104,16 @@ def exact_rows(
     axis_code,
     axes,
     seg_start,
-    seg_of,
+    lever,
     has_offset,
     offsets,
     directions,
+    tree,
+    slide,
+    moves,
+    root,
     point_idx,
+    rows,
     dim,
     max_iter,
     th_out,
@@ -2054,8 +2132,13 @@ def exact_rows(
     n, dof = theta0.shape
     nseg = directions.shape[0]
     npts = nseg + 1
+    npx = npts  # rows of P: the points, then the joint origins of segments with slides
+    nf = 0  # frames saved for the points that segments branch from
+    for i in range(nseg):
+        npx = max(npx, tree[i, 3] + 1)
+        nf = max(nf, tree[i, 2] + 1)
     nq = point_idx.shape[0]
-    m = nq * dim
+    m = rows.shape[0]
     nn = rank - m
     nr = max(nn, 1)
     B = BLOCK
@@ -2067,7 +2150,7 @@ def exact_rows(
     # one workspace allocation, carved into the block's arrays: each starts on a 4 KiB boundary
     # plus a distinct cache-line offset (no 4K aliasing between arrays, see the module docstring)
     total = (
-        _chain_workspace_size(dof, npts, nq, m, nseg)
+        _chain_workspace_size(dof, npx, nq, m, nseg)
         + (rank * B)
         + (B)
         + (m * B)
@@ -2115,9 +2198,11 @@ def exact_rows(
         + (B)
         + (B)
         + (3 * B)
+        + (max(9 * nf, 1) * B)
+        + (3 * B)
     )
-    ws = np.empty(total + 1024 * 61)
-    TH, TH0, S, C, R, P, W, J3, TG, LN, SC, TOL, ST, IT, o = _chain_workspace(ws, dof, npts, nq, m, nseg)
+    ws = np.empty(total + 1024 * 63)
+    TH, TH0, S, C, R, P, W, J3, TG, LN, SC, TOL, ST, IT, o = _chain_workspace(ws, dof, npx, nq, m, nseg)
     Z, o = _carve(ws, o, rank * B, 15)
     Z[:] = 0.0
     MU, o = _carve(ws, o, B, 16)
@@ -2170,6 +2255,8 @@ def exact_rows(
     OKT, o = _carve(ws, o, B, 59)
     GN, o = _carve(ws, o, B, 60)
     D, o = _carve(ws, o, 3 * B, 61)
+    F, o = _carve(ws, o, max(9 * nf, 1) * B, 62)
+    L3, o = _carve(ws, o, 3 * B, 63)
     assert o <= ws.shape[0]
     # the range-space Newton step's arrays
     ws2 = np.empty(
@@ -2258,6 +2345,7 @@ def exact_rows(
                 R,
                 P,
                 W,
+                F,
                 with_axes,
                 nseg,
                 axis_code,
@@ -2266,10 +2354,13 @@ def exact_rows(
                 has_offset,
                 offsets,
                 directions,
+                tree,
+                slide,
+                root,
             )
-            _constraint(na, P, TG, point_idx, dim, CC, MISS)
-            _point_jacobians(na, P, W, seg_of, point_idx, J3)
-            _whiten(na, m, dof, rank, dim, J3, l_row, l_col, l_val, l_diag, G)
+            _constraint(na, P, TG, point_idx, rows, CC, MISS)
+            _point_jacobians(na, P, W, lever, slide, moves, point_idx, J3)
+            _whiten(na, m, dof, rank, rows, J3, l_row, l_col, l_val, l_diag, G)
             _gram(na, m, rank, G, GR)
             _fill_rows(na, one, OK, 1.0)
             _cholesky(na, m, GR, GL, OK, ZERO, ACC)
@@ -2305,7 +2396,7 @@ def exact_rows(
                 break
 
             # ---- Newton step on the KKT system with the exact Hessian of the Lagrangian
-            _hessian(na, dof, dim, point_idx, seg_of, W, J3, LAM, AX, H)
+            _hessian(na, dof, dim, point_idx, rows, slide, moves, W, J3, LAM, L3, AX, H)
             _lagrangian_hessian(na, dof, rank, H, l_row, l_col, l_val, l_diag, T, HZ)
             certain = False  # some rows have the certificate
             uncertain = na
@@ -2368,6 +2459,7 @@ def exact_rows(
                     R,
                     P,
                     W,
+                    F,
                     no_axes,
                     nseg,
                     axis_code,
@@ -2376,8 +2468,11 @@ def exact_rows(
                     has_offset,
                     offsets,
                     directions,
+                    tree,
+                    slide,
+                    root,
                 )
-                _constraint(na, P, TG, point_idx, dim, CT, MT)
+                _constraint(na, P, TG, point_idx, rows, CT, MT)
                 _merit_test(na, rank, ZT, MT, MU, PHI0, SLOPE, SLACK, SC, ALPHA, PEND, OKT, ST)
                 failed = _accept(na, rank, OKT, PEND, ST, ZT, ZNEW)
                 if trial == 0 and failed > 0:
@@ -2392,6 +2487,7 @@ def exact_rows(
                         R,
                         P,
                         W,
+                        F,
                         no_axes,
                         nseg,
                         axis_code,
@@ -2400,8 +2496,11 @@ def exact_rows(
                         has_offset,
                         offsets,
                         directions,
+                        tree,
+                        slide,
+                        root,
                     )
-                    _constraint(na, P, TG, point_idx, dim, CT, MT)
+                    _constraint(na, P, TG, point_idx, rows, CT, MT)
                     _merit_test(na, rank, ZT, MT, MU, PHI0, SLOPE, SLACK, SC, ALPHA, PEND, OKT, ST)
                     _accept(na, rank, OKT, PEND, ST, ZT, ZNEW)
                 _halve(na, PEND, ALPHA)

@@ -236,10 +236,15 @@ class _Description(NamedTuple):
     axis_code: np.ndarray
     axes: np.ndarray
     seg_start: np.ndarray
-    seg_of: np.ndarray
+    lever: np.ndarray
     has_offset: np.ndarray
     offsets: np.ndarray
     directions: np.ndarray
+    tree: np.ndarray
+    slide: np.ndarray
+    moves: np.ndarray
+    root: np.ndarray
+    dim: int
     point_index: dict[str, int]
     default_lengths: np.ndarray
     point_arrays: dict[tuple[int, ...], np.ndarray]
@@ -265,14 +270,23 @@ def _describe(linkage: Any) -> _Description:
                 code[k] = 3 + i
     seg_of = np.ascontiguousarray(linkage.dof_segment, dtype=np.int64)
     seg_start = np.searchsorted(seg_of, np.arange(linkage.n_segments + 1)).astype(np.int64)
+    tree = _tree_table(linkage)
+    root = np.empty((4, 3))
+    root[:3] = linkage.root_rotation
+    root[3] = linkage.root_position
     desc = _Description(
         axis_code=code,
         axes=axes,
         seg_start=seg_start,
-        seg_of=seg_of,
+        lever=np.ascontiguousarray(tree[seg_of, 3]),
         has_offset=np.ascontiguousarray(linkage.has_offset, dtype=np.int64),
         offsets=np.ascontiguousarray(linkage.offsets, dtype=np.float64),
         directions=np.ascontiguousarray(linkage.directions, dtype=np.float64),
+        tree=tree,
+        slide=np.ascontiguousarray(linkage.is_slide, dtype=np.int64),
+        moves=np.ascontiguousarray(linkage.moves, dtype=np.int64),
+        root=root,
+        dim=int(linkage.dim),
         point_index={name: i for i, name in enumerate(linkage.point_names)},
         default_lengths=np.ascontiguousarray(linkage.lengths, dtype=np.float64).reshape(1, -1),
         point_arrays={},
@@ -282,6 +296,37 @@ def _describe(linkage: Any) -> _Description:
     )
     _descriptions[linkage] = desc
     return desc
+
+
+def _tree_table(linkage: Any) -> np.ndarray:
+    """Per segment ``[parent, load, save, origin]`` (int64, shape (n_segments, 4)): the kernels' tree.
+
+    ``parent``: the segment's parent point. ``load``: ``-1`` where the parent
+    is the previous segment's distal point (the frame being built goes on),
+    ``-2`` where it is the root, else the slot of the parent's saved frame.
+    ``save``: the slot the frame of the segment's distal point is saved in
+    (``-1``: no later segment branches from it). ``origin``: the row of the
+    kernels' point array holding the segment's joint origin: the parent
+    point, or for a segment with slides a row after the points. A serial
+    chain is ``[i, -1, -1, i]``.
+    """
+    parents = np.asarray(linkage.parents, dtype=np.int64)
+    n = parents.shape[0]
+    branched = sorted({int(p) for i, p in enumerate(parents) if p != i and p != 0})
+    slot = {p: s for s, p in enumerate(branched)}
+    table = np.empty((n, 4), dtype=np.int64)
+    extra = linkage.n_points
+    for i, seg in enumerate(linkage.segments):
+        p = int(parents[i])
+        table[i, 0] = p
+        table[i, 1] = -1 if p == i else (-2 if p == 0 else slot[p])
+        table[i, 2] = slot.get(i + 1, -1)
+        if seg._slides:
+            table[i, 3] = extra
+            extra += 1
+        else:
+            table[i, 3] = p
+    return table
 
 
 class _Covariance(NamedTuple):
@@ -376,7 +421,9 @@ class _Prepared(NamedTuple):
     targets: np.ndarray
     lens: np.ndarray
     point_idx: np.ndarray
+    rows: np.ndarray  # (m, 2): constrained point (index into point_idx) and axis of each row
     names: tuple[str, ...] | None
+    point_axes: tuple[tuple[int, ...], ...] | None  # axes of each point where some are partial
     batch: tuple[int, ...]
 
 
@@ -391,6 +438,7 @@ def _prepare(linkage: Any, theta: Any, target: Any, cov: Any, point: Any, length
     if theta.ndim == 0 or theta.shape[-1] != dof:
         return None
     own = theta.shape[:-1]
+    full = _FULL[dim]
     if isinstance(target, np.ndarray) or not isinstance(target, Mapping):
         names = None
         j = desc.point_index.get(point) if point is not None else linkage.n_points - 1
@@ -398,19 +446,30 @@ def _prepare(linkage: Any, theta: Any, target: Any, cov: Any, point: Any, length
             return None
         idx: tuple[int, ...] = (j,)
         arrays = [_as_float(target)]
+        point_axes: tuple[tuple[int, ...], ...] = (full,)
     else:
         if point is not None or not target:
             return None
-        if any(isinstance(val, Mapping) for val in target.values()):
-            return None  # partial targets {"x": v}: the kernels constrain whole points only
         names = tuple(target)
         idx = tuple(desc.point_index.get(name) for name in names)
         if any(not j for j in idx):
             return None
-        arrays = [_as_float(val) for val in target.values()]
+        arrays = []
+        axes_of = []
+        for val in target.values():
+            if isinstance(val, Mapping):  # a partial target {"x": v, ...}: those rows, axes ascending
+                part = _partial(val, dim)
+                if part is None:
+                    return None
+                axes_of.append(part[0])
+                arrays.append(part[1])
+            else:
+                axes_of.append(full)
+                arrays.append(_as_float(val))
+        point_axes = tuple(axes_of)
     shapes: list[tuple[int, ...]] = []
-    for a in arrays:
-        if a.ndim == 0 or a.shape[-1] != dim:
+    for a, ax in zip(arrays, point_axes):
+        if a.ndim == 0 or a.shape[-1] != len(ax):
             return None
         shapes.append(a.shape[:-1])
     if lengths is None:
@@ -433,7 +492,8 @@ def _prepare(linkage: Any, theta: Any, target: Any, cov: Any, point: Any, length
     ):
         return None
     covariance = _covariance(cov, dof)
-    if dim * len(idx) > covariance.factor.shape[1]:
+    rows = _row_array(desc, idx, point_axes)
+    if rows.shape[0] > covariance.factor.shape[1]:
         return None
     if own == batch:
         theta0 = theta.reshape(n, dof)
@@ -446,11 +506,46 @@ def _prepare(linkage: Any, theta: Any, target: Any, cov: Any, point: Any, length
     else:
         parts = [_rows(a, batch, n) for a in arrays]
         if any(p.shape[0] != 1 for p in parts):
-            parts = [np.broadcast_to(p, (n, dim)) for p in parts]
+            parts = [np.broadcast_to(p, (n, p.shape[1])) for p in parts]
         targets = np.ascontiguousarray(np.concatenate(parts, axis=1))
     if lengths is not None:
         lens = _rows(lens, batch, n)
-    return _Prepared(desc, covariance, theta0, targets, lens, _point_array(desc, idx), names, batch)
+    axes_given = None if all(ax == full for ax in point_axes) else point_axes
+    return _Prepared(
+        desc, covariance, theta0, targets, lens, _point_array(desc, idx), rows, names, axes_given, batch
+    )
+
+
+_FULL = {2: (0, 1), 3: (0, 1, 2)}
+_LETTERS = {"x": 0, "y": 1, "z": 2, "X": 0, "Y": 1, "Z": 2}
+
+
+def _partial(value: Mapping, dim: int) -> tuple[tuple[int, ...], np.ndarray] | None:
+    """Axes (ascending) and target ``(..., k)`` of a partial target; ``None``: the reference reports it."""
+    axes: list[int] = []
+    arrays: list[np.ndarray] = []
+    for key, val in value.items():
+        k = _LETTERS.get(key) if isinstance(key, str) else None
+        if k is None or k >= dim or k in axes:
+            return None
+        axes.append(k)
+        arrays.append(_as_float(val))
+    if not axes:
+        return None
+    shape = np.broadcast_shapes(*[a.shape for a in arrays])
+    order = sorted(range(len(axes)), key=axes.__getitem__)
+    stacked = np.stack([np.broadcast_to(arrays[i], shape) for i in order], axis=-1)
+    return tuple(axes[i] for i in order), stacked
+
+
+def _row_array(desc: _Description, idx: tuple[int, ...], point_axes: tuple[tuple[int, ...], ...]) -> Any:
+    """Constraint rows ``[q, axis]`` (int64, (m, 2)): row ``r`` is ``axis`` of constrained point ``q``."""
+    key = ("rows", idx, point_axes)
+    arr = desc.point_arrays.get(key)
+    if arr is None:
+        table = [(q, x) for q, ax in enumerate(point_axes) for x in ax]
+        arr = desc.point_arrays[key] = np.array(table, dtype=np.int64).reshape(-1, 2)
+    return arr
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -506,30 +601,27 @@ def _reference_rows(linkage: Any, prep: _Prepared, rows: np.ndarray, cov: Any, o
     dim = linkage.dim
     if prep.names is None:
         target: Any = targets
-    else:
+    elif prep.point_axes is None:
         target = {name: targets[..., q * dim : (q + 1) * dim] for q, name in enumerate(prep.names)}
+    else:
+        target = {}
+        start = 0
+        for name, ax in zip(prep.names, prep.point_axes):
+            target[name] = {"xyz"[x]: targets[..., start + i] for i, x in enumerate(ax)}
+            start += len(ax)
     return rectify(linkage, theta, target, cov, lengths=lens, backend="numpy", **options)
 
 
 def unserved(linkage: Any) -> str:
     """Why the compiled kernels do not serve ``linkage`` (``""``: they do).
 
-    The kernels' linkage description (:func:`_describe`) is a serial chain of
-    rotations from a root at the origin (fixed segments and offsets included);
-    trees, slides and a placed root go to the NumPy reference for now.
+    The kernels serve every :class:`~rectipose.Linkage`: trees, slides, fixed
+    frames and a placed root (:func:`_describe`); only an object that is not
+    one is left to the reference (which reports it).
     """
-    if getattr(linkage, "is_serial_rotational", True):  # (cached on the linkage: the common case)
+    if isinstance(getattr(linkage, "parents", None), np.ndarray):
         return ""
-    why = []
-    if getattr(linkage, "is_tree", False):
-        why.append(f"a tree ({len(linkage.leaves)} leaves)")
-    if getattr(linkage, "has_slides", False):
-        why.append(f"slides {list(linkage.slide_names)}")
-    if getattr(linkage, "placed_root", False):
-        why.append("a placed root (root_position/root_rotation)")
-    if not why:
-        return ""
-    return f"linkage {getattr(linkage, 'name', '?')!r} with " + ", ".join(why)
+    return f"{type(linkage).__name__} is not a Linkage"
 
 
 def rectify_fast(
@@ -556,15 +648,8 @@ def rectify_fast(
         raise ValueError(f"Expected backend in {BACKENDS}, got {backend!r}")
     if backend == "numpy" or unknown:
         return None
-    reason = unserved(linkage)
-    if reason:
-        if backend == "numba":
-            raise ValueError(
-                f"Expected a linkage the compiled kernels serve for backend='numba' (a serial chain of "
-                f"rotations rooted at the origin), got {reason}: use backend='auto' or 'numpy' "
-                f"(the NumPy reference solves it)"
-            )
-        return None
+    if unserved(linkage):
+        return None  # the reference reports it
     kernels = _kernels if _kernels is not _UNSET else _load_kernels()
     if kernels is None:
         if backend == "numba":
@@ -604,11 +689,16 @@ def _kernel_args(kernels: Any, prep: _Prepared, method: str, dim: int, max_iter:
         desc.axis_code,
         desc.axes,
         desc.seg_start,
-        desc.seg_of,
+        desc.lever,
         desc.has_offset,
         desc.offsets,
         desc.directions,
+        desc.tree,
+        desc.slide,
+        desc.moves,
+        desc.root,
         prep.point_idx,
+        prep.rows,
         dim,
         max_iter,
     )
@@ -628,7 +718,7 @@ def _generic_call(kernels: Any, prep: _Prepared, method: str) -> tuple[Any, tupl
 
     The types do not depend on the linkage, so one compile serves every call.
     """
-    dim = prep.targets.shape[1] // prep.point_idx.shape[0]
+    dim = prep.desc.dim
     kernel, middle = _kernel_args(kernels, prep, method, dim, 1, None)
     theta0, targets, lens = _inputs(prep)
     n_points = prep.desc.seg_start.shape[0]
@@ -766,6 +856,8 @@ def _generated_key(linkage: Any, prep: _Prepared, method: str) -> tuple | None:
     """``(method, points, dim, diagonal)`` of the generated kernel for the call, or ``None`` (none fits)."""
     cov = prep.cov
     dof = linkage.dof
+    if prep.point_axes is not None or not linkage.is_serial_rotational:
+        return None  # generated kernels are written for serial chains of rotations and whole points
     if method == "paper":
         diagonal = cov.diagonal
     else:
@@ -779,7 +871,7 @@ def _generated_key(linkage: Any, prep: _Prepared, method: str) -> tuple | None:
 
 def _loaded_args(linkage: Any, prep: _Prepared, method: str, max_iter: int, tol: Any) -> tuple | None:
     """A generated kernel already loaded in this process, and its arguments (small batches)."""
-    fast_key = (method, id(prep.point_idx), id(prep.cov))
+    fast_key = (method, id(prep.rows), id(prep.cov))
     hit = prep.desc.loaded.get(fast_key)
     if hit is None or hit[0] is not prep.cov:
         key = _generated_key(linkage, prep, method)
@@ -948,9 +1040,9 @@ def precompile(
     ----------
     linkage : Linkage
     target : array_like, shape (..., dim), or mapping of point name to such
-        Targets as in the calls (only their shape and the points matter). A
-        partial target ``{point: {"x": v}}`` is validated, but no kernel
-        serves it (the NumPy reference solves it): ``False``.
+        Targets as in the calls (only their shape and the points matter); a
+        partial target ``{point: {"x": v}}`` runs on the generic kernel (no
+        kernel is generated for it: ``False``).
     cov : array_like, shape (dof, dof), optional
     point : str, optional
     method : {"paper", "exact"}
@@ -959,12 +1051,9 @@ def precompile(
 
     if method not in ("paper", "exact"):
         raise ValueError(f"Expected method 'paper' or 'exact', got {method!r}")
-    if unserved(linkage):
-        return False  # trees, slides, a placed root: the NumPy reference solves them
     kernels = _load_kernels()
     theta = np.zeros(linkage.dof)
     if isinstance(target, Mapping):
-        # (a partial target {"x": v} goes to the reference whole: the kernels decline it)
         first = {
             name: val if isinstance(val, Mapping) else _first_row(val, linkage.dim)
             for name, val in target.items()

@@ -1,0 +1,202 @@
+"""The compiled fast path on trees, slides, fixed frames, placed roots and several/partial targets.
+
+The kernels must give the NumPy reference's answers (statuses, flags and
+iterations identical; angles to 1e-10 rad, slides and points to 1e-10 of the
+linkage size), bad rows included, and must actually compute them (not hand
+every row back to the reference).
+"""
+
+import numpy as np
+import pytest
+from _linkages import random_cov, random_tree
+from hypothesis import given
+from hypothesis import strategies as st
+
+from rectipose import Linkage, Segment, covariance, models, rectify
+
+pytest.importorskip("numba")
+
+from test_fast import FIELDS  # noqa: E402 - after the skip: test_fast needs Numba too
+
+
+def assert_same(got, ref, linkage):
+    """Every field agrees: statuses, flags and iterations exactly; coordinates to 1e-10 (rad / size)."""
+    size = max(linkage.scale, 1.0)
+    assert got._extra.get("backend") == "numba"
+    assert ref._extra.get("backend") is None
+    np.testing.assert_array_equal(got.status, ref.status)
+    np.testing.assert_array_equal(got.converged, ref.converged)
+    solved = ref.converged
+    np.testing.assert_array_equal(got.iterations[solved], ref.iterations[solved])
+    tol = np.where(linkage.is_slide, 1e-10 * size, 1e-10)
+    diff = np.abs(got.theta - ref.theta)
+    both_nan = np.isnan(got.theta) & np.isnan(ref.theta)
+    assert np.all((diff <= tol) | both_nan), np.nanmax(diff)
+    np.testing.assert_allclose(got.points, ref.points, rtol=0, atol=1e-10 * size)
+    np.testing.assert_allclose(got.residual, ref.residual, rtol=0, atol=1e-10 * size)
+    np.testing.assert_allclose(got.distance, ref.distance, rtol=1e-9, atol=1e-11)
+    for name in FIELDS:
+        assert np.shape(getattr(got, name)) == np.shape(getattr(ref, name)), name
+
+
+def both(linkage, theta, target, cov=None, **kw):
+    return (
+        rectify(linkage, theta, target, cov, backend="numba", **kw),
+        rectify(linkage, theta, target, cov, backend="numpy", **kw),
+    )
+
+
+def random_targets(rng, linkage, points, n_points=2):
+    """Targets on up to ``n_points`` points with enough coordinates on their paths; some partial."""
+    dim = linkage.dim
+    order = rng.permutation(np.arange(1, linkage.n_points))
+    target, rows = {}, 0
+    for j in order:
+        if len(target) == n_points:
+            break
+        if linkage.moves[j].sum() < dim + 1:
+            continue  # too few coordinates to move it: singular for every posture
+        name = linkage.point_names[j]
+        if rng.random() < 0.4:
+            axes = sorted(rng.choice(dim, size=int(rng.integers(1, dim)), replace=False).tolist())
+            if rows + len(axes) >= linkage.dof:
+                continue
+            target[name] = {"xyz"[a]: points[:, j, a] for a in axes}
+            rows += len(axes)
+        elif rows + dim < linkage.dof:
+            target[name] = points[:, j]
+            rows += dim
+    return target
+
+
+@given(seed=st.integers(0, 2**32 - 1), dim=st.sampled_from([2, 3]), kind=st.sampled_from(["diag", "full"]))
+def test_random_trees_agree_with_the_reference_bad_rows_included(seed, dim, kind):
+    rng = np.random.default_rng(seed)
+    tree = random_tree(rng, dim, int(rng.integers(2, 7)))
+    n = 24
+    theta = rng.uniform(-1, 1, (n, tree.dof))
+    theta = np.where(tree.is_slide, 0.3 * theta * tree.scale, theta)
+    truth = theta + np.where(tree.is_slide, 0.05 * tree.scale, 0.1) * rng.standard_normal(theta.shape)
+    points = tree.forward(truth)
+    if not tree.has_slides:
+        # row 3: out of reach (with slides it is reachable, along a path whose length the reference's
+        # own answer depends on the batch for: tests/test_fast.py's failed_iterations)
+        points[3] += 100.0 * tree.scale + 100.0
+    target = random_targets(rng, tree, points)
+    if not target:
+        return
+    theta[1, 0] = np.nan  # row 1: a missing cell
+    name = next(iter(target))
+    if isinstance(target[name], dict):
+        axis = next(iter(target[name]))
+        target[name][axis] = target[name][axis].copy()
+        target[name][axis][2] = np.nan  # row 2: a missing target
+    else:
+        target[name] = target[name].copy()
+        target[name][2, 0] = np.nan
+    cov = random_cov(rng, tree.dof, kind)
+    cov = cov * np.where(tree.is_slide, tree.scale, 1.0)[:, None] * np.where(tree.is_slide, tree.scale, 1.0)
+    for method in ("paper", "exact"):
+        got, ref = both(tree, theta, target, cov, method=method)
+        assert_same(got, ref, tree)
+        assert not ref.converged[1] and not ref.converged[2]
+
+
+#: The fixed frame on the trunk: a quarter turn about Z (X to Y), then X up to down (a rotation).
+YOKE = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+
+
+def two_arms(floating=True, **kw):
+    """A trunk (two slides if ``floating``, two angles) with two 2-link arms on a fixed frame (0 DOF)."""
+    segs = [
+        Segment(
+            "trunk", "neck", 1.0, direction=(0, 1, 0), axes=["Z", "X"], slides=["X", "Z"] if floating else []
+        ),
+        Segment("yoke", "shoulders", 0.0, direction=(1, 0, 0), axes=[], offset=YOKE),
+        Segment("r_upper", "r_elbow", 0.8, direction=(1, 0, 0), axes=["Z", "Y"], parent="shoulders"),
+        Segment("r_fore", "r_hand", 0.7, direction=(1, 0, 0), axes=["Z", "Y"]),
+        Segment("l_upper", "l_elbow", 0.8, direction=(-1, 0, 0), axes=["Z", "Y"], parent="shoulders"),
+        Segment("l_fore", "l_hand", 0.7, direction=(-1, 0, 0), axes=["Z", "Y"]),
+    ]
+    return Linkage(segs, root="pelvis", **kw)
+
+
+@pytest.mark.parametrize("method", ["paper", "exact"])
+def test_backend_numba_on_a_tree_is_computed_by_the_kernel(rng, method):
+    """A branched, floating, placed tree with two hand targets: the kernel solves (nearly) every row."""
+    rot = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    arms = two_arms(root_position=[0.1, 0.2, 0.3], root_rotation=rot)
+    assert arms.is_tree and arms.has_slides and arms.placed_root
+    n = 300
+    theta = rng.normal(0.0, 0.4, (n, arms.dof))
+    truth = theta + rng.normal(0.0, 0.05, theta.shape)
+    pts = arms.forward(truth)
+    target = {"r_hand": pts[:, 4], "l_hand": pts[:, 6]}
+    cov = covariance.diagonal(np.where(arms.is_slide, 0.1, 0.3))
+    got, ref = both(arms, theta, target, cov, method=method)
+    assert_same(got, ref, arms)
+    assert got._extra["kernel"] == "generic" and got._extra["generic_rows"] == n
+    assert np.all(ref.converged)
+    assert got._extra["fallback_rows"] <= 0.05 * n
+
+
+@pytest.mark.parametrize("method", ["paper", "exact"])
+def test_partial_targets_are_served(rng, method):
+    """A point's height only, and a whole point: the kernel solves them, as the reference does."""
+    arms = two_arms()
+    n = 200
+    theta = rng.normal(0.0, 0.4, (n, arms.dof))
+    pts = arms.forward(theta + rng.normal(0.0, 0.05, theta.shape))
+    target = {"r_hand": pts[:, 4], "l_hand": {"y": pts[:, 6, 1], "x": pts[:, 6, 0]}}
+    got, ref = both(arms, theta, target, None, method=method)
+    assert_same(got, ref, arms)
+    assert got._extra["fallback_rows"] <= 0.05 * n
+    # the same call with one row, and with scalar partial targets
+    one, one_ref = both(arms, theta[0], {"r_hand": pts[0, 4], "l_hand": {"y": float(pts[0, 6, 1])}}, None,
+                        method=method)  # fmt: skip
+    assert_same(one, one_ref, arms)
+    assert one._extra["fallback_rows"] == 0
+
+
+@pytest.mark.parametrize("method", ["paper", "exact"])
+def test_singular_and_unreachable_starts_on_a_tree(method):
+    """Straight arms reaching along themselves, targets out of reach, infinite targets: as the reference."""
+    arms = two_arms(floating=False)
+    theta = np.zeros((5, arms.dof))
+    theta[3] = 0.3  # row 3 bent: an ordinary posture
+    pts = arms.forward(theta)
+    target = {"r_hand": pts[:, 4].copy(), "l_hand": pts[:, 6].copy()}
+    target["r_hand"][0] += [0.2, 0.0, 0.0]  # along the straight right arm: a singular start
+    target["r_hand"][1] += [50.0, 0.0, 0.0]  # out of reach
+    target["l_hand"][2] = [np.inf, 0.0, 0.0]  # not a number
+    target["l_hand"][3] += [0.0, 0.1, 0.1]
+    got, ref = both(arms, theta, target, None, method=method)
+    assert_same(got, ref, arms)
+    assert ref.status[1] == "out of reach" and ref.status[3] == "ok"
+
+
+@pytest.mark.parametrize("full", [False, True], ids=["diagonal", "full"])
+@pytest.mark.parametrize("method", ["paper", "exact"])
+def test_whole_body_both_hands_and_feet(rng, method, full):
+    """The built-in whole body, floating, with both hands and both feet targeted (12 rows)."""
+    body = models.whole_body()
+    sd = np.where(body.is_slide, 20.0, 0.15)
+    if full:
+        corr = 0.3 ** np.abs(np.subtract.outer(np.arange(body.dof), np.arange(body.dof)))
+        cov = corr * np.outer(sd, sd)
+    else:
+        cov = np.diag(sd**2)
+    n = 64
+    base = np.where(body.is_slide, 0.0, 0.2)
+    theta = base + rng.normal(0.0, 1.0, (n, body.dof)) * sd
+    pts = body.forward(theta + rng.normal(0.0, 0.5, theta.shape) * sd)
+    names = ("right_hand", "left_hand", "right_ankle", "left_ankle")
+    target = {p: pts[:, body.point_names.index(p)] for p in names}
+    got, ref = both(body, theta, target, cov, method=method)
+    assert_same(got, ref, body)
+    assert np.mean(ref.converged) > 0.9
+    assert got._extra["fallback_rows"] <= 0.1 * n
+    # a partial target on the same body: the left heel's height only
+    target["left_heel"] = {"y": pts[:, body.point_names.index("left_heel"), 1]}
+    got, ref = both(body, theta, target, cov, method=method)
+    assert_same(got, ref, body)
