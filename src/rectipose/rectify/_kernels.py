@@ -9,7 +9,7 @@ structure-of-arrays form: quantity ``q`` of posture ``b`` of the block sits at
 and is straight-line code (selects, no branches), so LLVM turns it into SIMD
 instructions; the loops over angles, segments and matrix entries sit outside
 and are driven by the linkage description arrays, so one compiled kernel
-serves every serial linkage. Sines and cosines are evaluated by a branch-free
+serves every linkage (chains and trees, angles and slides). Sines and cosines are evaluated by a branch-free
 polynomial (fdlibm's kernels after a Cody-Waite reduction) that vectorises
 too; huge or non-finite angles use ``math.sin``/``math.cos`` instead. After
 every update the postures still iterating are moved to the front of the block
@@ -36,12 +36,27 @@ reference. No fast-math: the arithmetic rounds as IEEE says, identically in
 vector and scalar code, and every choice of code path is made per posture,
 so a posture's answer does not depend on the batch it comes in.
 
-Linkage description (see :class:`rectipose.Linkage`): ``axis_code (dof,)``
-0/1/2 for +X/+Y/+Z, 3/4/5 for -X/-Y/-Z, 6 for a general axis given in
-``axes (dof, 3)``; ``seg_start (n_segments + 1,)`` the first angle of each
-segment; ``has_offset (n_segments,)``, ``offsets (n_segments, 3, 3)``,
-``directions (n_segments, 3)``. Constrained points ``point_idx (n_targets,)``,
-constraint rows ``m = dim * n_targets`` in that order.
+Linkage description (see :class:`rectipose.Linkage`; ``fast._describe``
+writes it): a tree of segments in topological order (a serial chain is the
+tree whose parent of segment ``i`` is point ``i``, and runs through the same
+operations as a chain-only kernel would). Per coordinate: ``axis_code
+(dof,)`` 0/1/2 for +X/+Y/+Z, 3/4/5 for -X/-Y/-Z, 6 for a general axis given
+in ``axes (dof, 3)``; ``slide (dof,)`` 1 for a slide (a translation of the
+joint origin along its world axis, before the segment's rotations, as
+``kinematics.chain``); ``lever (dof,)`` the row of the point array holding
+the coordinate's joint origin. Per segment: ``seg_start (n_segments + 1,)``
+the first coordinate of each segment; ``has_offset``, ``offsets (n_segments,
+3, 3)``, ``directions (n_segments, 3)``; ``tree (n_segments, 4)`` its parent
+point, the saved frame it starts from (``-1``: the frame being built goes
+on, ``-2``: the root's), the slot its distal point's frame is saved in
+(``-1``: none) and its joint origin's row (the parent point, or a row after
+the points for a segment with slides). ``moves (n_points, dof)`` 1 where
+the coordinate is on the path from the point to the root (elsewhere the
+Jacobian column and the second derivatives are zero); ``root (4, 3)`` the
+root's rotation and, in row 3, its position. Constrained points
+``point_idx (n_targets,)``; constraint rows ``rows (m, 2)``: row ``r`` is
+axis ``rows[r, 1]`` of constrained point ``rows[r, 0]`` (an index into
+``point_idx``), so a partial target is one row per given axis.
 """
 
 from __future__ import annotations
@@ -960,26 +975,36 @@ def _paper_step2(n, dof, J3, CC, JS, G, ST, IT, TH, D):
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
-def _paper_step_general(n, m, dof, rows, J3, CC, cov, JS, GR, GL, OK, RB, Y, ST, IT, TH, D, ACC):
-    """One paper update for any number of constraint rows (several points)."""
+def _paper_step_general(
+    n, m, dof, rows, point_idx, moves, J3, CC, cov, JS, GR, GL, OK, RB, Y, ST, IT, TH, D, ACC
+):
+    """One paper update for any number of constraint rows (several points).
+
+    Products with a Jacobian entry of a coordinate that does not move the
+    row's point (exactly zero) are skipped: on a tree most of them are.
+    """
     B = BLOCK
     for r in range(m):
+        jr = point_idx[rows[r, 0]]
         for k in range(dof):
             o = (r * dof + k) * B
             for b in range(n):
                 JS[o + b] = 0.0
             for ll in range(dof):
                 v = cov[ll, k]
-                if v != 0.0:
+                if v != 0.0 and moves[jr, ll] != 0:
                     jl = _row_jac(r, ll, rows, dof)
                     for b in range(n):
                         JS[o + b] += J3[jl + b] * v
     for r in range(m):
         for s in range(r + 1):
+            js_ = point_idx[rows[s, 0]]
             o = (r * m + s) * B
             for b in range(n):
                 GR[o + b] = 0.0
             for k in range(dof):
+                if moves[js_, k] == 0:
+                    continue
                 js = (r * dof + k) * B
                 jk = _row_jac(s, k, rows, dof)
                 for b in range(n):
@@ -1186,7 +1211,9 @@ def paper_rows(
                 _weighted_rows(na, 2, dof, J3, cov, diag, JS)
                 _paper_step2(na, dof, J3, CC, JS, GR, ST, IT, TH, D)
             else:
-                _paper_step_general(na, m, dof, rows, J3, CC, cov, JS, GR, GL, OK, RB, Y, ST, IT, TH, D, ACC)
+                _paper_step_general(
+                    na, m, dof, rows, point_idx, moves, J3, CC, cov, JS, GR, GL, OK, RB, Y, ST, IT, TH, D, ACC
+                )
             na = _compact(
                 na,
                 ST,
@@ -1263,7 +1290,7 @@ def _theta_of(n, dof, TH0, Z, l_row, l_col, l_val, TH):
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
-def _whiten(n, m, dof, rank, rows, J3, l_row, l_col, l_val, l_diag, G):
+def _whiten(n, m, dof, rank, rows, point_idx, moves, J3, l_row, l_col, l_val, l_diag, G):
     """``G = J L`` (``G[(r * rank + s) * BLOCK + b]``)."""
     B = BLOCK
     if l_diag:
@@ -1276,11 +1303,14 @@ def _whiten(n, m, dof, rank, rows, J3, l_row, l_col, l_val, l_diag, G):
                     G[o + b] = J3[j + b] * v
         return
     for r in range(m):
+        jr = point_idx[rows[r, 0]]
         for s in range(rank):
             o = (r * rank + s) * B
             for b in range(n):
                 G[o + b] = 0.0
         for e in range(l_row.shape[0]):
+            if moves[jr, l_row[e]] == 0:
+                continue  # a zero Jacobian entry
             v = l_val[e]
             o = (r * rank + l_col[e]) * B
             j = _row_jac(r, l_row[e], rows, dof)
@@ -1415,7 +1445,7 @@ def _hessian(n, dof, dim, point_idx, rows, slide, moves, W, J3, LAM, L3, AX, H):
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
-def _lagrangian_hessian(n, dof, rank, H, l_row, l_col, l_val, l_diag, T, HZ):
+def _lagrangian_hessian(n, dof, rank, H, used, l_row, l_col, l_val, l_diag, T, HZ):
     """``HZ = I + L^T H L`` (full ``rank x rank``); ``l_diag``: one nonzero per column of ``L``."""
     B = BLOCK
     if l_diag:
@@ -1440,12 +1470,14 @@ def _lagrangian_hessian(n, dof, rank, H, l_row, l_col, l_val, l_diag, T, HZ):
                 for b in range(n):
                     HZ[o + b] = HZ[t + b]
         return
-    # T = H L (dof x rank)
+    # T = H L (dof x rank); a coordinate that moves no constrained point has a zero row of H
     for k in range(dof):
         for s in range(rank):
             o = (k * rank + s) * B
             for b in range(n):
                 T[o + b] = 0.0
+        if used[k] == 0:
+            continue
         for e in range(l_row.shape[0]):
             v = l_val[e]
             o = (k * rank + l_col[e]) * B
@@ -1461,6 +1493,8 @@ def _lagrangian_hessian(n, dof, rank, H, l_row, l_col, l_val, l_diag, T, HZ):
         v = l_val[e]
         r = l_col[e]
         k = l_row[e]
+        if used[k] == 0:
+            continue  # a zero row of T
         for s in range(rank):
             o = (r * rank + s) * B
             t = (k * rank + s) * B
@@ -2275,6 +2309,10 @@ def exact_rows(
     assert o + m * B <= ws2.shape[0]
     ROW = np.zeros(B, dtype=np.int64)
     ACC = np.empty(B)
+    USED = np.zeros(dof, dtype=np.int64)  # coordinates that move some constrained point
+    for q in range(nq):
+        for k in range(dof):
+            USED[k] = 1 if moves[point_idx[q], k] != 0 else USED[k]
     for start in range(0, n, B):
         nb = min(B, n - start)
         _load_block(
@@ -2360,7 +2398,7 @@ def exact_rows(
             )
             _constraint(na, P, TG, point_idx, rows, CC, MISS)
             _point_jacobians(na, P, W, lever, slide, moves, point_idx, J3)
-            _whiten(na, m, dof, rank, rows, J3, l_row, l_col, l_val, l_diag, G)
+            _whiten(na, m, dof, rank, rows, point_idx, moves, J3, l_row, l_col, l_val, l_diag, G)
             _gram(na, m, rank, G, GR)
             _fill_rows(na, one, OK, 1.0)
             _cholesky(na, m, GR, GL, OK, ZERO, ACC)
@@ -2397,7 +2435,7 @@ def exact_rows(
 
             # ---- Newton step on the KKT system with the exact Hessian of the Lagrangian
             _hessian(na, dof, dim, point_idx, rows, slide, moves, W, J3, LAM, L3, AX, H)
-            _lagrangian_hessian(na, dof, rank, H, l_row, l_col, l_val, l_diag, T, HZ)
+            _lagrangian_hessian(na, dof, rank, H, USED, l_row, l_col, l_val, l_diag, T, HZ)
             certain = False  # some rows have the certificate
             uncertain = na
             if nn > 0:
