@@ -582,7 +582,7 @@ class Linkage:
 
     @cached_property
     def is_serial_rotational(self) -> bool:
-        """A serial chain of rotations rooted at the origin (what the compiled kernels serve)."""
+        """A serial chain of rotations rooted at the origin (what generated kernels are written for)."""
         return not (self.is_tree or self.has_slides or self.placed_root)
 
     # ------------------------------------------------------------------ metadata

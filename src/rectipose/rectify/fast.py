@@ -6,16 +6,28 @@ the NumPy reference path (the backend is ``"numpy"``, Numba is not
 installed, the call has keywords this module does not know, or its input
 is unusual: every input error is left to the reference to report).
 
-The answers are the reference's. Three tiers, each handing on what it cannot
+The answers are the reference's. Every :class:`~rectipose.Linkage` is served:
+serial chains and trees, angles and slides, fixed frames, a placed root, one
+or several target points, whole or partial (``{point: {"z": v}}``: one
+constraint row per given axis). Three tiers, each handing on what it cannot
 decide safely to the next:
 
 1. a kernel generated for the linkage (:mod:`._codegen`: straight-line code
    with the linkage's constants folded in), for batches of at least
    ``SERIAL_BELOW`` postures once it is compiled: it takes the common path
-   of the iteration;
+   of the iteration. Generated only for serial chains of rotations rooted at
+   the origin with whole-point targets (``_generated_key``): there it is
+   worth its compile (seated reach: about 1.5x the generic kernel's speed).
+   For trees the generic kernel serves alone: a generated kernel's compile
+   grows with the linkage (a 56-coordinate linkage with 12 constraint rows
+   would take minutes) and the generic kernel's time there is in the dense
+   linear algebra a generated kernel would do the same way (the decision
+   and its numbers: the README's design notes);
 2. the generic kernels (:mod:`._kernels`), driven by the linkage
-   description, which follow ``paper.py`` and ``exact.py`` step by step and
-   give the generated kernels' answers bit for bit;
+   description (a tree; a serial chain is the tree whose parent of segment
+   ``i`` is point ``i`` and goes through the same floating-point operations
+   as before trees existed), which follow ``paper.py`` and ``exact.py`` step
+   by step and give the generated kernels' answers bit for bit;
 3. the NumPy reference, for every posture that fails in any way (missing
    values, out of reach, singular, not converged), whose path meets a
    decision too close to call at rounding level, or whose iteration wanders
@@ -248,6 +260,7 @@ class _Description(NamedTuple):
     point_index: dict[str, int]
     default_lengths: np.ndarray
     point_arrays: dict[tuple[int, ...], np.ndarray]
+    row_arrays: dict[tuple, np.ndarray]
     generated: dict[tuple, Any]
     loaded: dict[tuple, Any]
     limits: tuple[np.ndarray, np.ndarray] | None  # the range of motion reported against (None: none)
@@ -290,6 +303,7 @@ def _describe(linkage: Any) -> _Description:
         point_index={name: i for i, name in enumerate(linkage.point_names)},
         default_lengths=np.ascontiguousarray(linkage.lengths, dtype=np.float64).reshape(1, -1),
         point_arrays={},
+        row_arrays={},
         generated={},
         loaded={},
         limits=(linkage.limits[:, 0], linkage.limits[:, 1]) if linkage.has_limits else None,
@@ -438,7 +452,7 @@ def _prepare(linkage: Any, theta: Any, target: Any, cov: Any, point: Any, length
     if theta.ndim == 0 or theta.shape[-1] != dof:
         return None
     own = theta.shape[:-1]
-    full = _FULL[dim]
+    point_axes: tuple[tuple[int, ...], ...] | None = None  # None: whole points
     if isinstance(target, np.ndarray) or not isinstance(target, Mapping):
         names = None
         j = desc.point_index.get(point) if point is not None else linkage.n_points - 1
@@ -446,7 +460,6 @@ def _prepare(linkage: Any, theta: Any, target: Any, cov: Any, point: Any, length
             return None
         idx: tuple[int, ...] = (j,)
         arrays = [_as_float(target)]
-        point_axes: tuple[tuple[int, ...], ...] = (full,)
     else:
         if point is not None or not target:
             return None
@@ -456,6 +469,7 @@ def _prepare(linkage: Any, theta: Any, target: Any, cov: Any, point: Any, length
             return None
         arrays = []
         axes_of = []
+        full = _FULL[dim]
         for val in target.values():
             if isinstance(val, Mapping):  # a partial target {"x": v, ...}: those rows, axes ascending
                 part = _partial(val, dim)
@@ -466,10 +480,11 @@ def _prepare(linkage: Any, theta: Any, target: Any, cov: Any, point: Any, length
             else:
                 axes_of.append(full)
                 arrays.append(_as_float(val))
-        point_axes = tuple(axes_of)
+        if any(ax != full for ax in axes_of):
+            point_axes = tuple(axes_of)
     shapes: list[tuple[int, ...]] = []
-    for a, ax in zip(arrays, point_axes):
-        if a.ndim == 0 or a.shape[-1] != len(ax):
+    for q, a in enumerate(arrays):
+        if a.ndim == 0 or a.shape[-1] != (dim if point_axes is None else len(point_axes[q])):
             return None
         shapes.append(a.shape[:-1])
     if lengths is None:
@@ -510,9 +525,8 @@ def _prepare(linkage: Any, theta: Any, target: Any, cov: Any, point: Any, length
         targets = np.ascontiguousarray(np.concatenate(parts, axis=1))
     if lengths is not None:
         lens = _rows(lens, batch, n)
-    axes_given = None if all(ax == full for ax in point_axes) else point_axes
     return _Prepared(
-        desc, covariance, theta0, targets, lens, _point_array(desc, idx), rows, names, axes_given, batch
+        desc, covariance, theta0, targets, lens, _point_array(desc, idx), rows, names, point_axes, batch
     )
 
 
@@ -538,13 +552,19 @@ def _partial(value: Mapping, dim: int) -> tuple[tuple[int, ...], np.ndarray] | N
     return tuple(axes[i] for i in order), stacked
 
 
-def _row_array(desc: _Description, idx: tuple[int, ...], point_axes: tuple[tuple[int, ...], ...]) -> Any:
-    """Constraint rows ``[q, axis]`` (int64, (m, 2)): row ``r`` is ``axis`` of constrained point ``q``."""
-    key = ("rows", idx, point_axes)
-    arr = desc.point_arrays.get(key)
+def _row_array(
+    desc: _Description, idx: tuple[int, ...], point_axes: tuple[tuple[int, ...], ...] | None
+) -> Any:
+    """Constraint rows ``[q, axis]`` (int64, (m, 2)): row ``r`` is ``axis`` of constrained point ``q``.
+
+    ``point_axes`` ``None``: every axis of every point.
+    """
+    key = (len(idx), point_axes)
+    arr = desc.row_arrays.get(key)
     if arr is None:
-        table = [(q, x) for q, ax in enumerate(point_axes) for x in ax]
-        arr = desc.point_arrays[key] = np.array(table, dtype=np.int64).reshape(-1, 2)
+        axes = point_axes if point_axes is not None else (_FULL[desc.dim],) * len(idx)
+        table = [(q, x) for q, ax in enumerate(axes) for x in ax]
+        arr = desc.row_arrays[key] = np.array(table, dtype=np.int64).reshape(-1, 2)
     return arr
 
 
@@ -871,7 +891,7 @@ def _generated_key(linkage: Any, prep: _Prepared, method: str) -> tuple | None:
 
 def _loaded_args(linkage: Any, prep: _Prepared, method: str, max_iter: int, tol: Any) -> tuple | None:
     """A generated kernel already loaded in this process, and its arguments (small batches)."""
-    fast_key = (method, id(prep.rows), id(prep.cov))
+    fast_key = (method, id(prep.point_idx), id(prep.rows), id(prep.cov))
     hit = prep.desc.loaded.get(fast_key)
     if hit is None or hit[0] is not prep.cov:
         key = _generated_key(linkage, prep, method)
@@ -1055,7 +1075,9 @@ def precompile(
     theta = np.zeros(linkage.dof)
     if isinstance(target, Mapping):
         first = {
-            name: val if isinstance(val, Mapping) else _first_row(val, linkage.dim)
+            name: {a: _first_row(v, 0) for a, v in val.items()}
+            if isinstance(val, Mapping)
+            else _first_row(val, linkage.dim)
             for name, val in target.items()
         }
     else:
@@ -1076,11 +1098,14 @@ def precompile(
     return _specialised_args(linkage, prep, method, 1, None, mode="1") is not None
 
 
-def _first_row(target: Any, dim: int) -> np.ndarray:
+def _first_row(target: Any, dim: int) -> Any:
+    """The first row ``(dim,)`` of a target, or for ``dim`` 0 its first value (a partial target's)."""
     try:
         arr = as_real_array(target, "target")
     except ValueError:
-        return np.asarray(0.0)  # the reference reports it
+        return target if dim == 0 else np.asarray(0.0)  # the reference reports it
+    if dim == 0:
+        return arr.reshape(-1)[0] if arr.size else arr
     if arr.ndim == 0 or arr.shape[-1] != dim or arr.size == 0:
         return arr  # the reference reports it
     return arr.reshape(-1, dim)[0]
