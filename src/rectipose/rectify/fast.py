@@ -17,12 +17,13 @@ decide safely to the next:
    ``SERIAL_BELOW`` postures once it is compiled: it takes the common path
    of the iteration. Generated only for serial chains of rotations rooted at
    the origin with whole-point targets (``_generated_key``): there it is
-   worth its compile (seated reach: about 1.5x the generic kernel's speed).
-   For trees the generic kernel serves alone: a generated kernel's compile
-   grows with the linkage (a 56-coordinate linkage with 12 constraint rows
-   would take minutes) and the generic kernel's time there is in the dense
-   linear algebra a generated kernel would do the same way (the decision
-   and its numbers: the README's design notes);
+   worth its compile (seated reach: 1.4-3x the generic kernel's speed,
+   measured). For trees the generic kernel serves alone: a generated
+   kernel's compile grows with the linkage (measured: 18 minutes for the
+   paper kernel of a 56-coordinate chain with 12 constraint rows) and the
+   generic kernel's time there is in the dense linear algebra a generated
+   kernel would do the same way (the decision and its numbers: the README's
+   design notes);
 2. the generic kernels (:mod:`._kernels`), driven by the linkage
    description (a tree; a serial chain is the tree whose parent of segment
    ``i`` is point ``i`` and goes through the same floating-point operations
