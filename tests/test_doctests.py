@@ -13,6 +13,7 @@ MODULES = [
     "rectipose.rectify.motion",
     "rectipose.tables.motion",
     "rectipose.sampling",
+    "rectipose.demos.drive",
 ]
 
 

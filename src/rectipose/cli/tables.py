@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import EXIT_FAILED_ROWS, EXIT_OK, UsageError
+from . import EXIT_FAILED_ROWS, EXIT_OK, UsageError, add_stature_option, load_model_option
 from ._opensim import MOTION_SUFFIXES, is_motion_output, write_frame, write_motion
 
 COLUMNS_HELP = """\
@@ -153,9 +153,10 @@ def _common(p: argparse.ArgumentParser, command: str, motion: bool = False) -> N
         "-m",
         "--model",
         required=not motion,
-        help="seated-reach | planar:L1,L2,... | PATH.toml, .urdf, .xml/.mjcf (MJCF), .bvh "
+        help="seated-reach | whole-body | planar:L1,L2,... | PATH.toml, .urdf, .xml/.mjcf (MJCF), .bvh "
         "(see `rectipose models`)" + ("; required unless INPUT is a .bvh motion" if motion else ""),
     )
+    add_stature_option(p)
     p.add_argument(
         "--lengths",
         nargs="+",
@@ -320,6 +321,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "with the column names a table for them uses.",
     )
     p.add_argument("specs", nargs="*", metavar="MODEL", help="models to describe (default: the built-ins)")
+    add_stature_option(p)
     p.set_defaults(func=run_models)
 
 
@@ -339,9 +341,7 @@ def _finish(args: argparse.Namespace, report) -> int:
 
 
 def _model(args: argparse.Namespace):
-    from ..models.spec import load_model
-
-    return load_model(args.model)
+    return load_model_option(args.model, args.stature)
 
 
 def _guard(run):
@@ -420,6 +420,8 @@ def run_rectify_motion(args: argparse.Namespace) -> int:
     bvh_in, bvh_out, opensim_out = _is_bvh(args.input), _is_bvh(args.output), is_motion_output(args.output)
     if bvh_in and args.model is not None:
         raise UsageError("--model: not with a .bvh INPUT (the file's skeleton is the model)")
+    if bvh_in and args.stature is not None:
+        raise UsageError("--stature: not with a .bvh INPUT (the file's skeleton has its own lengths)")
     if bvh_in and args.targets is None:
         raise UsageError(
             "--targets FILE is required with a .bvh INPUT (the frames to constrain and their targets)"
@@ -619,12 +621,12 @@ def describe(linkage) -> str:
 def run_models(args: argparse.Namespace) -> int:
     """Run ``rectipose models``."""
     from ..models import BUILTIN
-    from ..models.spec import load_model
 
     if args.specs:
-        blocks = [f"{spec}\n{describe(load_model(spec))}" for spec in args.specs]
+        linkages = [load_model_option(spec, args.stature, "model", hint="") for spec in args.specs]
+        blocks = [f"{spec}\n{describe(linkage)}" for spec, linkage in zip(args.specs, linkages)]
     else:
-        blocks = [f"{name}\n{describe(ctor())}" for name, ctor in BUILTIN.items()]
+        blocks = [f"{name}\n{describe(load_model_option(name, args.stature))}" for name in BUILTIN]
         blocks.append(
             "planar:L1,L2,...\n  a 2-D arm with one angle per segment and the given lengths: angles q1..qn, "
             "segments s1..sn, points p0..pn (try `rectipose models planar:300,250`)"
