@@ -268,6 +268,7 @@ def _bad_bvh(walk):
         ("clash", "Expected no column 'Hips_Xrotation' in targets file"),
         ("channels", "line 47: expected 16 values in frame 10 (one per channel), got 17"),
         ("model", "--model: not with a .bvh INPUT"),
+        ("stature", "--stature: not with a .bvh INPUT"),
         ("no targets", "--targets FILE is required with a .bvh INPUT"),
         ("table to bvh", "Expected a .bvh INPUT for a .bvh output"),
         ("targets with table", "--targets: only with a .bvh INPUT"),
@@ -296,6 +297,8 @@ def test_cli_bad_inputs_one_line_exit_2(walk, tmp_path, case, message):
         _bad_bvh(walk)
     elif case == "model":
         args += ["--model", path]
+    elif case == "stature":
+        args += ["--stature", 1750]
     elif case == "no targets":
         args = []
     elif case in ("table to bvh", "targets with table", "two motions"):
