@@ -154,7 +154,12 @@ def _common(p: argparse.ArgumentParser, command: str, motion: bool = False) -> N
         "--model",
         required=not motion,
         help="seated-reach | whole-body | planar:L1,L2,... | PATH.toml, .urdf, .xml/.mjcf (MJCF), .bvh "
-        "(see `rectipose models`)" + ("; required unless INPUT is a .bvh motion" if motion else ""),
+        "(see `rectipose models`)"
+        + (
+            "; required (no default) unless INPUT is a .bvh motion, whose skeleton is the model"
+            if motion
+            else ""
+        ),
     )
     add_stature_option(p)
     p.add_argument(
@@ -235,7 +240,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--targets",
         metavar="FILE",
         help="with a .bvh INPUT: table (CSV/Parquet) of the constrained frames, a frame column "
-        "(0-based) or a time column (seconds) and <point>_target_x/_y/_z columns",
+        "(0-based) or a time column (seconds) and <point>_target_x/_y/_z columns; required with a .bvh INPUT, "
+        "no default (see below)",
     )
     prior = p.add_mutually_exclusive_group()
     prior.add_argument(
