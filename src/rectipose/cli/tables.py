@@ -240,8 +240,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--targets",
         metavar="FILE",
         help="with a .bvh INPUT: table (CSV/Parquet) of the constrained frames, a frame column "
-        "(0-based) or a time column (seconds) and <point>_target_x/_y/_z columns; required with a .bvh INPUT, "
-        "no default (see below)",
+        "(0-based) or a time column (seconds) and <point>_target_x/_y/_z columns; required with a "
+        ".bvh INPUT, no default (see below)",
     )
     prior = p.add_mutually_exclusive_group()
     prior.add_argument(
