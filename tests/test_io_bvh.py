@@ -133,7 +133,7 @@ def test_write_refuses_a_linkage_not_in_bvh_layout(tmp_path):
     [
         (
             lambda t: t.rstrip("\n") + " 1.0\n",
-            r"line \d+: expected \d+ values in frame 6 \(one per channel\), got",
+            r"line \d+: expected \d+ values in frame 6 of the file \(frame index 5; one per channel\), got",
         ),
         (lambda t: t.replace("Frames: 6", "Frames: 7"), r"expected 7 frames \(Frames: 7\), got 6"),
         (

@@ -174,9 +174,11 @@ def _parse(path: Path) -> tuple[list[dict[str, Any]], np.ndarray, float]:
     for f, (n, tokens) in enumerate(rows):
         if len(tokens) != width:
             raise lines.error(
-                f"expected {width} values in frame {f + 1} (one per channel), got {len(tokens)}", n
+                f"expected {width} values in frame {f + 1} of the file (frame index {f}; one per "
+                f"channel), got {len(tokens)}",
+                n,
             )
-        values[f] = _floats(tokens, width, lines, n, f"frame {f + 1}")
+        values[f] = _floats(tokens, width, lines, n, f"frame {f + 1} of the file (frame index {f})")
     return joints, values, frame_time
 
 
