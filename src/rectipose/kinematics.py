@@ -51,12 +51,28 @@ class JointAxes(np.ndarray):
         self.origins = None
 
 
+#: Per unit axis (by its bytes): the identity, its cross-product matrix and its outer product.
+_ROTATION_TERMS: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def _rotation_terms(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    key = axis.tobytes()
+    terms = _ROTATION_TERMS.get(key)
+    if terms is None:
+        x, y, z = axis
+        cross = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+        terms = (np.eye(3), cross, np.outer(axis, axis))
+        if len(_ROTATION_TERMS) < 4096:  # (axes come from models: few distinct ones)
+            _ROTATION_TERMS[key] = terms
+    return terms
+
+
 def _rotations(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    # Rodrigues' formula; the constant terms are computed once per axis (the same numbers)
+    eye, cross, outer = _rotation_terms(axis)
     c = np.cos(angle)[:, None, None]
     s = np.sin(angle)[:, None, None]
-    x, y, z = axis
-    cross = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    return c * np.eye(3) + s * cross + (1.0 - c) * np.outer(axis, axis)
+    return c * eye + s * cross + (1.0 - c) * outer
 
 
 def chain(linkage: Linkage, theta: np.ndarray, lengths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
