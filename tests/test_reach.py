@@ -240,3 +240,57 @@ def test_one_pass_evaluation_matches_the_two_calls(rng):
     np.testing.assert_array_equal(c1, c)
     np.testing.assert_array_equal(jac1, jac)
     np.testing.assert_array_equal(second, problem.hessian(theta, rows, c))
+
+
+def _best_miss_by_bfgs(problem, starts):
+    """Smallest miss scipy's BFGS finds on ``0.5 |c|^2`` from each start (a reference we did not write)."""
+    from scipy.optimize import minimize
+
+    def fun(x):
+        c, jac = problem.evaluate(x[None], np.array([0]))
+        return 0.5 * c[0] @ c[0], jac[0].T @ c[0]
+
+    runs = [
+        minimize(fun, x0, jac=True, method="BFGS", options={"maxiter": 5000, "gtol": 1e-9}) for x0 in starts
+    ]
+    return min(np.sqrt(2.0 * r.fun) for r in runs)
+
+
+@pytest.mark.parametrize("method", ["paper", "exact"])
+def test_out_of_reach_on_a_tree_with_a_floating_pelvis(method):
+    """A hand target 3 m away with the left heel held (whole body, floating pelvis: no certificate,
+    position alone cannot certify) is out of reach, and its residual is the closest approach that
+    scipy's BFGS finds from several starts (to 1e-3). It was 1052 mm against 534.5 mm: the step cap
+    of the closest approach, meant for angles, held the pelvis slides to pi mm a step."""
+    body = models.whole_body()
+    pred = np.zeros(body.dof)
+    target = {"right_hand": [3000.0, 0.0, 0.0], "left_heel": [-65.0, -932.0, -88.0]}
+    res = rectify(body, pred, target, method=method, backend="numpy")
+    assert res.status == "out of reach"
+    problem, _, _ = linkage_problem(body, pred, target)
+    rng = np.random.default_rng(0)
+    best = _best_miss_by_bfgs(
+        problem, [pred] + [pred + 0.3 * rng.standard_normal(body.dof) for _ in range(3)]
+    )
+    assert best > 500.0
+    assert best * (1 - 1e-9) <= float(res.residual) <= best * (1 + 1e-3)
+
+
+def test_reachable_rows_on_the_floating_body_are_still_solved():
+    """The reach check of the exact method (a stall far from the target) moves nothing: targets the
+    body reaches from a posture 0.5 rad per coordinate away are solved by both methods."""
+    body = models.whole_body()
+    rng = np.random.default_rng(3)
+    true = 0.2 * rng.standard_normal((6, body.dof))
+    pts = body.forward(true)
+    hand, heel = body.point_index("right_hand"), body.point_index("left_heel")
+    pred = true + 0.5 * rng.standard_normal(true.shape)
+    for method in ("paper", "exact"):
+        res = rectify(
+            body,
+            pred,
+            {"right_hand": pts[:, hand], "left_heel": pts[:, heel]},
+            method=method,
+            backend="numpy",
+        )
+        assert (res.status == "ok").all(), (method, res.status)

@@ -32,12 +32,17 @@ from __future__ import annotations
 import numpy as np
 
 from ._linalg import SINGULAR_RCOND, gram_rcond, matvec, rmatvec, solve
+from .paper import STALL_FAR, STALL_ITER
 from .problem import Problem
+from .reach import closest_approach
 from .result import NOT_CONVERGED, OK, SINGULAR
 from .state import SolverState
 
 _ARMIJO = 1e-4
 _MAX_BACKTRACK = 40
+#: A row farther than ``STALL_FAR`` times the out-of-reach tolerance whose miss has not fallen by 1%
+#: below its best for ``STALL_ITER`` iterations gets its reach checked (once).
+_CHECK_FACTOR = 0.99
 
 
 def _merit(z: np.ndarray, c: np.ndarray, mu: np.ndarray) -> np.ndarray:
@@ -74,6 +79,9 @@ def solve_exact(
         z = np.nan_to_num((start - problem.theta0) @ np.linalg.pinv(fac).T)
     mu = np.zeros(problem.n)
     eye = np.eye(rank)
+    best = np.full(problem.n, np.inf)
+    since = np.zeros(problem.n, dtype=int)
+    checked = np.zeros(problem.n, dtype=bool)
 
     def theta_of(zz: np.ndarray, rows: np.ndarray) -> np.ndarray:
         return problem.theta0[rows] + zz @ fac.T
@@ -104,14 +112,29 @@ def solve_exact(
         stat = np.linalg.norm(zr + rmatvec(g, lam), axis=1)
         done = (miss <= problem.tol[rows]) & (stat <= problem.kkt_tol * np.linalg.norm(zr, axis=1))
         state.finish(rows[done], OK)
-        # (no stall rule here, unlike the paper iteration: the SQP trades the miss against the
-        # distance, so its miss may rise for many iterations on the way to the optimum; seen: a
-        # tree whose exact optimum takes 39 iterations was stopped at 37, far from it. Rows out of
-        # reach beyond every path length skip this solver: problem.out_of_reach)
+        # (no stall rule by the miss alone, unlike the paper iteration: the SQP trades the miss
+        # against the distance, so its miss may rise for many iterations on the way to the optimum;
+        # seen: a tree whose exact optimum takes 39 iterations was stopped at 37, far from it. Rows
+        # out of reach beyond every path length skip this solver: problem.out_of_reach.) A row
+        # whose miss stalls far from the target is checked once: where the closest approach from
+        # its iterate (a descent method on the miss) ends out of reach, the row stops; otherwise
+        # it runs on unchanged (the check moves nothing).
+        new_low = miss < _CHECK_FACTOR * best[rows]
+        best[rows] = np.where(new_low, miss, best[rows])
+        since[rows] = np.where(new_low, 0, since[rows] + 1)
+        far = miss > STALL_FAR * problem.reach_tol[rows]
+        check = ~done & (since[rows] >= STALL_ITER) & far & ~checked[rows]
+        out = np.zeros(rows.size, dtype=bool)
+        if it < max_iter and check.any():
+            q = np.flatnonzero(check)
+            checked[rows[q]] = True
+            _, approach = closest_approach(problem, rows[q], start=th[q])
+            out[q] = approach > problem.reach_tol[rows[q]]
+            state.finish(rows[out], NOT_CONVERGED)
         if it == max_iter:
             state.finish(rows[~done], NOT_CONVERGED)
             break
-        go = ~done
+        go = ~done & ~out
         rows, zr, th, c, g, gram, miss, lam = (a[go] for a in (rows, zr, th, c, g, gram, miss, lam))
         n = rows.size
         if n == 0:

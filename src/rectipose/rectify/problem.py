@@ -74,6 +74,9 @@ class Problem:
         lengths upstream of its point, by more than ``2 reach_tol``. The
         solvers skip them; only the closest approach runs. ``None``: no
         certificate (a model that is not a serial chain).
+    slides : ndarray of bool, shape (dof,), or None
+        Coordinates in the length unit rather than radians (a linkage's
+        slides); ``None``: all angles (or not a linkage).
     """
 
     theta0: np.ndarray
@@ -91,6 +94,7 @@ class Problem:
     cov_scale: float = 1.0
     out_of_reach: np.ndarray | None = None
     evaluate_second: EvaluateSecond | None = None
+    slides: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -343,6 +347,7 @@ def linkage_problem(
         cov_scale=cov_scale,
         out_of_reach=certainly_out_of_reach(linkage, lens, targets, point_idx, point_axes, reach_tol) & valid,
         evaluate_second=evaluate_second,
+        slides=np.asarray(linkage.is_slide) if linkage.has_slides else None,
     )
     return problem, point_idx, lens
 

@@ -18,6 +18,17 @@ saddle of the miss, where any gradient method stalls and wrongly reports
 "out of reach". There ``H`` has a negative eigenvalue, and the step follows
 its eigenvector (both signs are tried) out of the saddle.
 
+With slides (coordinates in the length unit) the whitened coordinates can be
+scaled very unlike each other (a slide of unit variance moves a point by one
+unit, an angle by its lever arm, a thousand times more in mm): there the
+Newton system is Jacobi-scaled by the square roots of ``diag(G^T G)`` before
+its eigendecomposition (the same model, another metric for the damping), and
+the step cap counts the angles only. Without that, the damping relative to
+the largest eigenvalue froze a floating pelvis's slides and the step cap held
+them to pi mm a step: a whole-body target 3 m away ended its 200 iterations
+at a miss of 1052 mm, against the 534.53 mm that the closest approach (and
+scipy's BFGS) finds now. Linkages without slides take exactly the former path.
+
 Within joint limits the method is projected: an angle at a bound that the
 gradient pushes outward (by more than rounding) is held there, its row of
 ``L`` zeroed for that step, and the step is clipped to the bounds; before a
@@ -42,7 +53,7 @@ _MU_START, _MU_MIN, _MU_MAX = 1e-3, 1e-15, 1e10
 _NEGATIVE = 1e-10
 #: Longest step out of a saddle, whitened units (about a radian for the most uncertain angle).
 _MAX_ESCAPE = 1.0
-#: Longest step, whitened units.
+#: Longest step, whitened units (with slides: the norm of the step of the angles, radians).
 _MAX_STEP = np.pi
 #: Relative gain of the miss at rounding level: a failed step that promised no more stops the row.
 _ROUNDING = 1e-15
@@ -97,6 +108,7 @@ def closest_approach(
     release = np.zeros(n, dtype=bool)
     freed = np.zeros(n, dtype=bool)  # the step with the held angles free gained nothing here
     active = np.isfinite(f) & (f > goal) & np.all(np.isfinite(jac), axis=(1, 2))
+    slides = problem.slides if problem.slides is not None and problem.slides.any() else None
     for _ in range(max_iter):
         a = np.flatnonzero(active)
         if a.size == 0:
@@ -120,7 +132,19 @@ def closest_approach(
         if not np.all(np.isfinite(h)):
             bad = ~np.all(np.isfinite(h), axis=(1, 2))
             h[bad] = np.swapaxes(g_mat[bad], 1, 2) @ g_mat[bad]  # Gauss-Newton where S is not finite
-        lam, vec = np.linalg.eigh(h)
+        if slides is None:
+            lam, vec = np.linalg.eigh(h)
+            back = vec  # eigenbasis coefficients -> step dz
+        else:
+            # with slides, in the length unit, the whitened coordinates may be scaled very unlike
+            # the angles (a unit-variance slide moves a point by 1 mm, an angle by its lever arm):
+            # Jacobi-scaled (by the square roots of diag G^T G), so that the damping, relative
+            # to the largest eigenvalue, does not freeze the slides
+            d = np.sqrt(np.einsum("nmr,nmr->nr", g_mat, g_mat))
+            d = np.maximum(d, 1e-8 * np.maximum(d.max(axis=1, keepdims=True), 1e-300))
+            lam, vec = np.linalg.eigh(h / (d[:, :, None] * d[:, None, :]))
+            g = g / d
+            back = vec / d[:, :, None]
         top = np.maximum(np.abs(lam).max(axis=1), 1e-300)
         low = lam[:, 0]
         # saddle-free Newton: each eigenvalue by its size (a negative one would send the step
@@ -134,15 +158,24 @@ def closest_approach(
         curved = low < -_NEGATIVE * top
         neg = np.maximum(-low, 0.0)
         reach = np.sqrt(2.0 * f[a] * neg) / np.maximum(neg + mu[a] * top, 1e-300)  # sqrt(2f/|lam|), damped
-        reach = np.minimum(reach, _MAX_ESCAPE)
+        if slides is None:
+            reach = np.minimum(reach, _MAX_ESCAPE)
+        else:  # (the longest escape in whitened units, as without the scaling)
+            reach = np.minimum(reach, _MAX_ESCAPE / np.maximum(np.linalg.norm(back[:, :, 0], axis=1), 1e-300))
         # (elsewhere the saddle-free step already moves away from the saddle, faster)
         flat = np.abs(gv[:, 0]) <= 1e-8 * np.sqrt(top) * np.sqrt(2.0 * f[a])
         saddle = curved & flat & (np.abs(coef[:, 0]) < reach)
         sign = np.where(gv[:, 0] > 0, -1.0, 1.0)
         coef[saddle, 0] = sign[saddle] * reach[saddle]
-        long = np.linalg.norm(coef, axis=1) > _MAX_STEP  # a step of several radians: shorten it
-        coef[long] *= (_MAX_STEP / np.linalg.norm(coef[long], axis=1))[:, None]
-        dz = np.einsum("nrk,nk->nr", vec, coef)
+        # a step of several radians: shorten it. With slides only the angles count (a slide in the
+        # length unit may move far in one step: a floating pelvis walking towards a far target)
+        if slides is None:
+            size = np.linalg.norm(coef, axis=1)
+        else:
+            size = np.linalg.norm(np.einsum("ndr,nrk,nk->nd", lf[:, ~slides], back, coef), axis=1)
+        long = size > _MAX_STEP
+        coef[long] *= (_MAX_STEP / size[long])[:, None]
+        dz = np.einsum("nrk,nk->nr", back, coef)
         predicted = -(np.einsum("nk,nk->n", gv, coef) + 0.5 * np.einsum("nk,nk->n", lam, coef**2))
         tt = np.clip(ta + np.einsum("ndr,nr->nd", lf, dz), lower, upper)
         if one_pass is None:
@@ -154,7 +187,7 @@ def closest_approach(
         if two.size:  # the other sign too (at a bound one of them may be clipped away)
             flip = coef[two].copy()
             flip[:, 0] *= -1.0
-            d2 = np.einsum("nrk,nk->nr", vec[two], flip)
+            d2 = np.einsum("nrk,nk->nr", back[two], flip)
             t2 = np.clip(ta[two] + np.einsum("ndr,nr->nd", lf[two], d2), lower, upper)
             if one_pass is None:
                 c2, j2 = problem.evaluate(t2, rows[a[two]])
