@@ -195,8 +195,22 @@ def point_hessian_dot(
     if linkage.has_slides:
         a[:, linkage.is_slide] = 0.0  # a translation turns nothing
     m = a @ jac  # m[k, l] = (lam x w_k) . J_l
-    upper = np.triu(m)
-    return upper + np.swapaxes(np.triu(m, 1), 1, 2)
+    # (np.triu's numbers, its masks made once per size)
+    on, above = _triangles(m.shape[-1])
+    upper = np.where(on, m, np.zeros(1, m.dtype))
+    return upper + np.swapaxes(np.where(above, m, np.zeros(1, m.dtype)), 1, 2)
+
+
+_TRIANGLES: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _triangles(size: int) -> tuple[np.ndarray, np.ndarray]:
+    """Masks of the upper triangle with and without the diagonal, shape (size, size)."""
+    masks = _TRIANGLES.get(size)
+    if masks is None:
+        rows, cols = np.indices((size, size))
+        masks = _TRIANGLES[size] = (cols >= rows, cols > rows)
+    return masks
 
 
 def point_jacobians_of(linkage: Linkage, lengths: np.ndarray):

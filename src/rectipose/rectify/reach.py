@@ -172,7 +172,8 @@ def closest_approach(
         if slides is None:
             size = np.linalg.norm(coef, axis=1)
         else:
-            size = np.linalg.norm(np.einsum("ndr,nrk,nk->nd", lf[:, ~slides], back, coef), axis=1)
+            step = np.einsum("ndr,nr->nd", lf[:, ~slides], np.einsum("nrk,nk->nr", back, coef))
+            size = np.linalg.norm(step, axis=1)
         long = size > _MAX_STEP
         coef[long] *= (_MAX_STEP / size[long])[:, None]
         dz = np.einsum("nrk,nk->nr", back, coef)
