@@ -86,10 +86,22 @@ def solve_exact(
     def theta_of(zz: np.ndarray, rows: np.ndarray) -> np.ndarray:
         return problem.theta0[rows] + zz @ fac.T
 
-    for it in range(max_iter + 1):
+    parked = np.zeros(problem.n, dtype=bool)  # stalled far from the target, awaiting the check
+    while True:
         rows = np.flatnonzero(state.active)
         if rows.size == 0:
-            break
+            # the reach check of every parked row at once (all other rows have stopped): out of
+            # reach stops it, otherwise it resumes exactly where it was (rows are independent)
+            q = np.flatnonzero(parked)
+            if q.size == 0:
+                break
+            parked[q] = False
+            checked[q] = True
+            _, approach = closest_approach(problem, q, start=theta_of(z[q], q))
+            out = approach > problem.reach_tol[q]
+            state.finish(q[out], NOT_CONVERGED)
+            state.active[q[~out]] = True
+            continue
         zr = z[rows]
         th = theta_of(zr, rows)
         c, jac = problem.evaluate(th, rows)
@@ -118,23 +130,18 @@ def solve_exact(
         # out of reach beyond every path length skip this solver: problem.out_of_reach.) A row
         # whose miss stalls far from the target is checked once: where the closest approach from
         # its iterate (a descent method on the miss) ends out of reach, the row stops; otherwise
-        # it runs on unchanged (the check moves nothing).
+        # it runs on unchanged (the check moves nothing). The checks wait until the other rows
+        # have stopped, so that they run batched.
         new_low = miss < _CHECK_FACTOR * best[rows]
         best[rows] = np.where(new_low, miss, best[rows])
         since[rows] = np.where(new_low, 0, since[rows] + 1)
         far = miss > STALL_FAR * problem.reach_tol[rows]
-        check = ~done & (since[rows] >= STALL_ITER) & far & ~checked[rows]
-        out = np.zeros(rows.size, dtype=bool)
-        if it < max_iter and check.any():
-            q = np.flatnonzero(check)
-            checked[rows[q]] = True
-            _, approach = closest_approach(problem, rows[q], start=th[q])
-            out[q] = approach > problem.reach_tol[rows[q]]
-            state.finish(rows[out], NOT_CONVERGED)
-        if it == max_iter:
-            state.finish(rows[~done], NOT_CONVERGED)
-            break
-        go = ~done & ~out
+        last = state.iterations[rows] >= max_iter  # (each row counts its own iterations)
+        state.finish(rows[~done & last], NOT_CONVERGED)
+        check = ~done & ~last & (since[rows] >= STALL_ITER) & far & ~checked[rows]
+        parked[rows[check]] = True
+        state.active[rows[check]] = False
+        go = ~done & ~last & ~check
         rows, zr, th, c, g, gram, miss, lam = (a[go] for a in (rows, zr, th, c, g, gram, miss, lam))
         n = rows.size
         if n == 0:
