@@ -9,6 +9,16 @@ CPU time (the machine may be shared: CPU time travels better) per row.
 
     python benchmarks/bench_unreachable.py                 # 20,000 rows
     python benchmarks/bench_unreachable.py --rows 2000 --json out.json
+    python benchmarks/bench_unreachable.py --tree --tree-rows 1000   # also the trees
+
+With ``--tree``: trees with a floating pelvis (slides: no certificate of
+reach exists, so the method runs before the closest approach), NumPy
+reference path (``backend="numpy"``): one out-of-reach posture per call on
+``rectipose.models.whole_body`` (right hand 3 m away, left heel held) and on
+``_humanoid56.py``'s 56-coordinate body (its ``problem()``, the right hand
+pushed 3 m away), and a batch of ``--tree-rows`` postures of the latter with
+10% out of reach, beside the same batch all reachable (the difference is the cost of
+the out-of-reach rows).
 """
 
 from __future__ import annotations
@@ -16,7 +26,10 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+import sys
 import time
+from functools import partial
+from pathlib import Path
 
 import numpy as np
 
@@ -65,12 +78,81 @@ def measure(method: str, limits: bool, pred: np.ndarray, target: np.ndarray, rep
     }
 
 
+def _timed(call) -> tuple[float, float, object]:
+    w, c = time.perf_counter(), time.process_time()
+    res = call()
+    return time.perf_counter() - w, time.process_time() - c, res
+
+
+def tree_cases(n_batch: int) -> list[dict]:
+    """Out-of-reach rows on trees with a floating pelvis (NumPy path): single calls and a batch."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import _humanoid56 as humanoid
+
+    rows = []
+    body = models.whole_body()
+    h56 = humanoid.humanoid56()
+    cov56 = humanoid.cov_diagonal(h56)
+    pred56, tgt56 = humanoid.problem(h56, cov56, max(n_batch, 1))
+    far = np.array([3000.0, 0.0, 0.0])
+    cases = [
+        (
+            "whole_body",
+            body,
+            np.zeros(body.dof),
+            {"right_hand": far, "left_heel": [-65.0, -932.0, -88.0]},
+            None,
+        ),
+        ("humanoid56", h56, pred56[0], {**{k: v[0] for k, v in tgt56.items()}, "right_hand": far}, cov56),
+    ]
+    for name, linkage, pred, target, cov in cases:
+        for method in ("paper", "exact"):
+            call = partial(rectipose.rectify, linkage, pred, target, cov, method=method, backend="numpy")
+            wall, cpu, res = _timed(call)
+            rows.append(
+                {
+                    "case": f"{name} single",
+                    "method": method,
+                    "rows": 1,
+                    "wall_ms": 1e3 * wall,
+                    "cpu_ms": 1e3 * cpu,
+                    "status": str(res.status),
+                    "iterations": int(res.iterations),
+                    "residual_mm": float(res.residual),
+                }
+            )
+            print(rows[-1], flush=True)
+    if n_batch:
+        out = np.arange(n_batch) % 10 == 0
+        for share, mask in (("10%", out), ("0%", np.zeros(n_batch, dtype=bool))):
+            tgt = {k: v.copy() for k, v in tgt56.items()}
+            tgt["right_hand"][mask] = far
+            for method in ("paper", "exact"):
+                call = partial(rectipose.rectify, h56, pred56, tgt, cov56, method=method, backend="numpy")
+                wall, cpu, res = _timed(call)
+                status, counts = np.unique(res.status, return_counts=True)
+                rows.append(
+                    {
+                        "case": f"humanoid56 batch, {share} out of reach",
+                        "method": method,
+                        "rows": n_batch,
+                        "wall_ms": 1e3 * wall,
+                        "cpu_ms": 1e3 * cpu,
+                        "status": dict(zip(status.tolist(), counts.tolist())),
+                    }
+                )
+                print(rows[-1], flush=True)
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run every case and print (optionally save) the results."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rows", type=int, default=20_000)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--json", help="write the results to this JSON file")
+    parser.add_argument("--tree", action="store_true", help="also the trees (NumPy path)")
+    parser.add_argument("--tree-rows", type=int, default=1000, help="batch size of the tree case")
     args = parser.parse_args(argv)
     pred, target = unreachable(args.rows)
     rows = []
@@ -84,6 +166,8 @@ def main(argv: list[str] | None = None) -> int:
                 f"{row['status']}",
                 flush=True,
             )
+    if args.tree:
+        rows += tree_cases(args.tree_rows)
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(rows, fh, indent=2)
