@@ -294,3 +294,40 @@ def test_reachable_rows_on_the_floating_body_are_still_solved():
             backend="numpy",
         )
         assert (res.status == "ok").all(), (method, res.status)
+
+
+def test_exact_reach_check_moves_nothing_on_a_reachable_row(monkeypatch):
+    """A reachable row of a random tree (test_tree's seed 44150, 39 iterations, its miss rising far
+    from the target) is parked by the exact method's reach check; the closest approach from its
+    iterate reaches the target, and the row resumes: the same posture, iterations and status, bit
+    for bit, as with the check switched off; in a batch beside an out-of-reach row too (to rounding)."""
+    import importlib
+
+    from test_tree import two_branch_case
+
+    exact = importlib.import_module("rectipose.rectify.exact")
+    linkage, pred, target, cov = two_branch_case(44150, "full")
+    calls = []
+    original = exact.closest_approach
+
+    def spy(problem, rows, *args, **kwargs):
+        calls.append(np.asarray(rows).size)
+        return original(problem, rows, *args, **kwargs)
+
+    monkeypatch.setattr(exact, "closest_approach", spy)
+    checked = rectify(linkage, pred, target, cov, method="exact", backend="numpy")
+    assert calls and checked.status == "ok"
+    # the same row first in a batch whose second row's targets are far out of reach
+    far = {
+        k: np.stack([np.asarray(v, float), np.asarray(v, float) + 10.0 * linkage.scale])
+        for k, v in target.items()
+    }
+    both = rectify(linkage, np.stack([pred, pred]), far, cov, method="exact", backend="numpy")
+    assert both.status.tolist() == ["ok", "out of reach"]
+    monkeypatch.setattr(exact, "STALL_FAR", np.inf)  # no row is ever far: no check
+    calls.clear()
+    plain = rectify(linkage, pred, target, cov, method="exact", backend="numpy")
+    assert not calls
+    np.testing.assert_array_equal(checked.theta, plain.theta)
+    np.testing.assert_allclose(both.theta[0], plain.theta, rtol=0, atol=1e-12)  # (batched rounding)
+    assert checked.iterations == plain.iterations == both.iterations[0] and plain.status == "ok"
