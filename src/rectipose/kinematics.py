@@ -51,12 +51,28 @@ class JointAxes(np.ndarray):
         self.origins = None
 
 
+#: Per unit axis (by its bytes): the identity, its cross-product matrix and its outer product.
+_ROTATION_TERMS: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def _rotation_terms(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    key = axis.tobytes()
+    terms = _ROTATION_TERMS.get(key)
+    if terms is None:
+        x, y, z = axis
+        cross = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+        terms = (np.eye(3), cross, np.outer(axis, axis))
+        if len(_ROTATION_TERMS) < 4096:  # (axes come from models: few distinct ones)
+            _ROTATION_TERMS[key] = terms
+    return terms
+
+
 def _rotations(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    # Rodrigues' formula; the constant terms are computed once per axis (the same numbers)
+    eye, cross, outer = _rotation_terms(axis)
     c = np.cos(angle)[:, None, None]
     s = np.sin(angle)[:, None, None]
-    x, y, z = axis
-    cross = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    return c * np.eye(3) + s * cross + (1.0 - c) * np.outer(axis, axis)
+    return c * eye + s * cross + (1.0 - c) * outer
 
 
 def chain(linkage: Linkage, theta: np.ndarray, lengths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -179,8 +195,22 @@ def point_hessian_dot(
     if linkage.has_slides:
         a[:, linkage.is_slide] = 0.0  # a translation turns nothing
     m = a @ jac  # m[k, l] = (lam x w_k) . J_l
-    upper = np.triu(m)
-    return upper + np.swapaxes(np.triu(m, 1), 1, 2)
+    # (np.triu's numbers, its masks made once per size)
+    on, above = _triangles(m.shape[-1])
+    upper = np.where(on, m, np.zeros(1, m.dtype))
+    return upper + np.swapaxes(np.where(above, m, np.zeros(1, m.dtype)), 1, 2)
+
+
+_TRIANGLES: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _triangles(size: int) -> tuple[np.ndarray, np.ndarray]:
+    """Masks of the upper triangle with and without the diagonal, shape (size, size)."""
+    masks = _TRIANGLES.get(size)
+    if masks is None:
+        rows, cols = np.indices((size, size))
+        masks = _TRIANGLES[size] = (cols >= rows, cols > rows)
+    return masks
 
 
 def point_jacobians_of(linkage: Linkage, lengths: np.ndarray):
