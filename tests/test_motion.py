@@ -5,6 +5,9 @@ solve of the stacked problem by the posture solvers on a stacked function (``rec
 with the full ``(n_frames dof)^2`` covariance), and scipy's SLSQP on the stacked problem.
 """
 
+import re
+import warnings
+
 import numpy as np
 import pytest
 from scipy.optimize import minimize
@@ -408,3 +411,67 @@ def test_time_kernel_formulas_and_errors():
         time_kernel(np.zeros((2, 2)), 1.0)
     with pytest.raises(ValueError, match=r"frames \[1\]"):
         time_kernel([0.0, np.nan], 1.0)
+
+
+def _dense_arm_motion(n, scale, nugget=0.0):
+    """A 3-link planar arm with its hand targeted at every one of ``n`` frames in [0, 1]."""
+    arm = rectipose.models.planar_arm([300.0, 250.0, 150.0])
+    t = np.linspace(0.0, 1.0, n)
+    theta = np.linspace([0.1, 0.3, 0.5], [0.3, 0.6, 0.9], n)
+    pts = arm.forward(theta)[:, -1]
+    targets = {f: pts[f] + np.array([10.0, -5.0]) * (1.0 + t[f]) for f in range(n)}
+    return arm, theta, targets, time_kernel(t, scale, nugget=nugget)
+
+
+def test_ill_conditioned_time_kernel_warns_and_names_the_nugget():
+    """SE kernel on closely spaced constrained frames: a warning naming the condition number, never
+    'out of reach' (issue: reach.bvh with the feet at every frame was reported out of reach)."""
+    arm, theta, targets, K = _dense_arm_motion(10, 0.5)
+    cond = np.linalg.cond(K)
+    assert cond > 1e10  # the premise: numerically singular
+    with pytest.warns(RuntimeWarning, match=r"condition number .*nugget=1e-6") as rec:
+        res = rectipose.rectify_motion(arm, theta, targets, time_cov=K)
+    named = float(re.search(r"condition number (\S+) >", str(rec[0].message)).group(1))
+    assert np.isinf(named) or np.isclose(named, cond, rtol=0.2)  # eigenvalues vs singular values
+    assert str(res.status) in ("ok", "singular")
+    # with a nugget: well conditioned, no warning, solved on every frame
+    arm, theta, targets, Kn = _dense_arm_motion(10, 0.5, nugget=1e-6)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for method in ("paper", "exact"):
+            res = rectipose.rectify_motion(arm, theta, targets, time_cov=Kn, method=method)
+            assert str(res.status) == "ok"
+            hand = arm.forward(res.theta)[:, -1]
+            assert np.allclose(hand, np.array([targets[f] for f in range(10)]), atol=1e-6)
+
+
+def test_ill_conditioned_time_kernel_too_few_directions_names_the_nugget():
+    """More constraint rows than the numerical rank of the prior: the ValueError says why and what to do."""
+    arm, theta, targets, K = _dense_arm_motion(20, 0.3)
+    with pytest.raises(ValueError, match=r"40 rows .*condition number .*nugget"):
+        rectipose.rectify_motion(arm, theta, targets, time_cov=K)
+
+
+def test_ill_conditioned_prior_never_reports_out_of_reach(monkeypatch):
+    """Where the closest approach within the prior's numerical range misses (as on reach.bvh), the
+    status is 'singular' for an ill-conditioned prior, and stays 'out of reach' for a good one."""
+    import sys
+
+    rect = sys.modules["rectipose.rectify"]
+
+    real = rect._solve
+
+    def missing(problem, method, max_iter, bounds=None):  # the closest approach failing to reach
+        state, at_limit = real(problem, method, max_iter, bounds)
+        state.converged[:] = False
+        state.status[:] = "out of reach"
+        return state, at_limit
+
+    monkeypatch.setattr(rect, "_solve", missing)
+    arm, theta, targets, K = _dense_arm_motion(10, 0.5)
+    with pytest.warns(RuntimeWarning, match="condition number"):
+        res = rectipose.rectify_motion(arm, theta, targets, time_cov=K, backend="numpy")
+    assert str(res.status) == "singular"
+    arm, theta, targets, K = _dense_arm_motion(10, 0.5, nugget=1e-6)
+    res = rectipose.rectify_motion(arm, theta, targets, time_cov=K, backend="numpy")
+    assert str(res.status) == "out of reach"

@@ -47,6 +47,7 @@ worst case it holds every frame, the dense problem.
 from __future__ import annotations
 
 import operator
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -59,10 +60,13 @@ from ..covariance import check_covariance, factor
 from ..kinematics import chain, point_jacobians_of
 from ..linkage import Linkage
 from .problem import Problem, linkage_problem, unit_covariance
-from .result import INVALID_LENGTH, MISSING, OK
+from .result import INFEASIBLE, INVALID_LENGTH, MISSING, OK, OUT_OF_REACH, SINGULAR
 
 #: Slack on the limits when checking propagated frames, radians.
 LIMIT_SLACK = 1e-9
+#: Condition number of the prior on the solved frames above which it counts as numerically
+#: singular (the whitening drops directions below 1e-12 of the largest variance).
+ILL_CONDITIONED = 1e10
 
 
 @dataclass
@@ -197,9 +201,11 @@ def stacked_problem(
     parts = [(pos[f], p) for f, p in frame_problems.items()]
     n_rows = sum(p.n_rows for _, p in parts)
     if n_rows > fac.shape[1]:
+        cond = prior_condition(prior, frames)
+        hint = f"; {conditioning_hint(cond, frames)}" if cond > ILL_CONDITIONED else ""
         raise ValueError(
             f"Expected at most as many constraint rows as free coordinates of the constrained frames "
-            f"(with non-zero prior variance), got {n_rows} rows for {fac.shape[1]} free coordinate(s)"
+            f"(with non-zero prior variance), got {n_rows} rows for {fac.shape[1]} free coordinate(s)" + hint
         )
 
     def evaluate(th: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -245,6 +251,36 @@ def stacked_problem(
         cov_scale=cov_scale,
         out_of_reach=out_of_reach,
         evaluate_second=evaluate_second,
+    )
+
+
+def prior_condition(prior: MotionPrior, frames: np.ndarray) -> float:
+    """Condition number of the prior on the frames ``S`` (of ``time_cov[S, S]`` for a separable prior).
+
+    Zero-variance coordinates (locked angles) are left out, as the whitening
+    leaves them out; ``inf`` for a numerically singular matrix.
+    """
+    if prior.full is None:
+        block = prior.time[np.ix_(frames, frames)]
+    else:
+        block = prior.block(frames)
+    keep = np.diag(block) > 0
+    block = block[np.ix_(keep, keep)]
+    if block.size == 0:
+        return 1.0
+    eig = np.linalg.eigvalsh(block)
+    return float(eig[-1] / eig[0]) if eig[0] > 0 else float("inf")
+
+
+def conditioning_hint(cond: float, frames: np.ndarray) -> str:
+    """The advice for an ill-conditioned prior on the solved frames."""
+    return (
+        f"the prior covariance on the {frames.size} solved frame(s) is numerically singular "
+        f"(condition number {cond:.3g} > {ILL_CONDITIONED:.0e}; e.g. a squared-exponential time kernel "
+        "on closely spaced constrained frames): its smallest directions are dropped, so the "
+        "constraints may be redundant or unreachable within what is left. Give the time kernel a "
+        "small nugget (rectipose.covariance.time_kernel(times, scale, nugget=1e-6)) or constrain "
+        "fewer frames"
     )
 
 
@@ -702,6 +738,19 @@ def rectify_motion(
         ``status``, ``residual``, ``distance``; ``angle_cov`` per frame,
         ``point_ellipsoids`` and ``sample`` of whole motions.
 
+    Warns
+    -----
+    RuntimeWarning
+        The prior on the solved frames is numerically singular (condition
+        number above ``ILL_CONDITIONED``, 1e10; typically a squared-exponential
+        ``time_cov`` without nugget on many closely spaced constrained frames),
+        naming the condition number. Its smallest directions are then lost to
+        rounding, and the constraints may be redundant or unreachable within
+        what is left (although reachable for the exact matrix, at a cost that
+        grows without bound as the nugget goes to 0): motions not solved are
+        reported ``"singular"``, never ``"out of reach"`` (unless the chain's
+        length proves it). Give ``time_kernel`` a small ``nugget`` (e.g. 1e-6).
+
     Raises
     ------
     ValueError
@@ -738,8 +787,18 @@ def rectify_motion(
     for p in problems.values():
         valid &= p.valid
     frames = constrained
+    warned = False
     while True:
         problem = stacked_problem(problems, theta0, frames, prior, valid, batch)
+        cond = prior_condition(prior, frames)
+        if cond > ILL_CONDITIONED and not warned:
+            warned = True
+            warnings.warn(
+                f"rectify_motion: {conditioning_hint(cond, frames)}. Motions not solved are reported "
+                f"{SINGULAR!r}, not {OUT_OF_REACH!r}.",
+                RuntimeWarning,
+                stacklevel=2,
+            )
         sb = None if bounds is None else (np.tile(bounds[0], frames.size), np.tile(bounds[1], frames.size))
         if bounds is None and frames.size == 1 and prior.full is None and backend != "numpy":
             state, at_limit = (
@@ -759,6 +818,12 @@ def rectify_motion(
             break
         frames = np.union1d(frames, extra)
     out[~valid] = theta0[~valid]
+    if cond > ILL_CONDITIONED:
+        # the closest approach ran in the prior's numerical range only: not a proof that the
+        # target is out of reach (unless the chain's length says so)
+        certain = problem.out_of_reach if problem.out_of_reach is not None else np.zeros(n, dtype=bool)
+        relabel = np.isin(state.status, (OUT_OF_REACH, INFEASIBLE)) & ~certain
+        state.status[relabel] = SINGULAR
     full_limit = None
     if at_limit is not None:
         full_limit = np.zeros((n, n_frames, dof), dtype=np.int8)
