@@ -131,10 +131,6 @@ class AnglePredictor:
         :func:`rectipose.covariance.from_residuals` (shrinkage towards the
         diagonal, for few subjects and many angles).
 
-    Other covariates enter linearly. Non-numeric DataFrame columns (object,
-    string, category, bool; e.g. ``sex``) are treatment-coded against their
-    first level in sorted order. An intercept is always included.
-
     Attributes
     ----------
     coef_ : ndarray, shape (k, q)
@@ -152,6 +148,12 @@ class AnglePredictor:
         Rows used in the fit.
     dof_resid_ : int
         Residual degrees of freedom ``n - k``.
+
+    Notes
+    -----
+    Other covariates enter linearly. Non-numeric DataFrame columns (object,
+    string, category, bool; e.g. ``sex``) are treatment-coded against their
+    first level in sorted order. An intercept is always included.
     """
 
     def __init__(

@@ -295,6 +295,8 @@ class MotionRectification:
     at_limit : ndarray of int8, shape (..., n_frames, dof), or None
         -1 / +1 where an angle ends at its lower / upper limit (with limits).
 
+    Notes
+    -----
     Computed on first access: ``points``; ``angle_cov`` (..., n_frames, dof, dof),
     ``point_cov``, ``point_ellipsoids(level)`` and ``sample(size)`` (whole motions);
     ``outside_limits`` and ``rectified_outside_limits`` (..., n_frames);

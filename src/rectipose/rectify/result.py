@@ -61,6 +61,9 @@ class Rectification:
     at_limit : ndarray of int8, shape (..., dof), or None
         With joint limits: -1 for an angle held at its lower limit, +1 at its
         upper limit, 0 free. ``None`` without limits.
+
+    Notes
+    -----
     Uncertainty (computed on first access; see :mod:`rectipose.rectify.uncertainty`):
     ``angle_cov`` (..., dof, dof), ``point_cov`` (..., n_points, dim, dim),
     ``point_ellipsoids(level)``, ``p_value`` (...), ``correction_share`` (..., dof).
