@@ -123,8 +123,29 @@ def test_rst_code_runs(path, monkeypatch):
     needs_pandas = any(word in path.read_text() for word in ("pandas", "simulate_population", "_frame("))
     if needs_pandas and _missing("pandas"):
         pytest.skip("needs pandas (the tables extra)")
+    if "import dask" in path.read_text() and _missing("dask", "pyarrow"):
+        pytest.skip(f"needs {', '.join(_missing('dask', 'pyarrow'))} (the dask and parquet extras)")
     monkeypatch.chdir(ROOT)
     result = doctest.testfile(str(path), module_relative=False,
                               optionflags=doctest.NORMALIZE_WHITESPACE | doctest.ELLIPSIS)
     assert result.attempted > 0
     assert result.failed == 0
+
+
+#: reST that shows through when a docstring's markup is not parsed (e.g. a free paragraph inside a
+#: numpydoc Parameters/Attributes section is rendered as a definition's text, roles and all).
+RAW_MARKUP = re.compile(r":(?:mod|func|class|meth|attr|data|obj|exc|math|ref|doc):`|``")
+
+
+def test_api_pages_have_no_raw_markup(site):
+    """No generated API page shows raw reST roles or double-backtick literals in its text."""
+    pages = sorted((site / "reference" / "generated").glob("*.html"))
+    assert pages
+    leftovers = []
+    for page in pages:
+        html = page.read_text(encoding="utf-8")
+        body = re.sub(r"<(script|style)\b.*?</\1>", "", html, flags=re.S)
+        text = re.sub(r"<[^>]+>", "", body)
+        for match in RAW_MARKUP.finditer(text):
+            leftovers.append(f"{page.name}: ...{text[max(0, match.start() - 60):match.end() + 20]!r}...")
+    assert not leftovers, "\n".join(leftovers[:20])

@@ -39,6 +39,10 @@ PAGES = [
         "howto/study.rst",
         "howto/trees.rst",
         "reference/model_format.rst",
+        "howto/motions.rst",
+        "howto/model_files.rst",
+        "howto/big_files.rst",
+        "tutorials/whole_body.rst",
     )
 ]
 
@@ -48,6 +52,7 @@ SKIP = {
     "python -m pytest": "runs this test suite",
     "--trials 100000": "slow: 600,000 rectifications (8-30 s)",
     "benchmarks/bench_rectify.py": "slow: the benchmark",
+    "rectify big.parquet": "needs the 10-million-row file the page measures (not in examples/)",
 }
 
 #: What the summary line of a run with flagged rows (exit status 1) says.
