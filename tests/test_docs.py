@@ -149,3 +149,13 @@ def test_api_pages_have_no_raw_markup(site):
         for match in RAW_MARKUP.finditer(text):
             leftovers.append(f"{page.name}: ...{text[max(0, match.start() - 60):match.end() + 20]!r}...")
     assert not leftovers, "\n".join(leftovers[:20])
+
+
+def test_explanation_and_tutorial_show_gallery_figures(site):
+    """The method page and the whole-body tutorial embed their gallery figures, and the images were copied."""
+    for page, stem in [("explanation/method.html", "plot_paper_vs_exact"),
+                       ("tutorials/whole_body.html", "plot_drive")]:
+        html = (site / page).read_text(encoding="utf-8")
+        found = re.findall(rf'<img[^>]+src="([^"]*sphx_glr_{stem}_001\.png)"', html)
+        assert found, page
+        assert (site / page).parent.joinpath(found[0]).resolve().is_file(), found[0]
