@@ -140,15 +140,7 @@ nitpick_ignore_regex = [
 ]
 # references in src/ docstrings to targets that are not documented under that name;
 # fix the docstring (see docs/README.md), then delete its line here
-nitpick_ignore = [
-    ("py:mod", "rectipose.tables.columns"),
-    ("py:mod", "rectipose.kinematics"),
-    ("py:func", "loso_study"),
-    ("py:data", "VEHICLE_POINTS"),
-    ("py:data", "GROUPINGS"),
-    ("py:data", "rectipose.experiment.schemes.ISB_BIAS_SIGNS"),
-    ("py:func", "rectipose.experiment.schemes.angle_sd_bias"),
-]
+nitpick_ignore: list[tuple[str, str]] = []
 
 # -- Math --------------------------------------------------------------------------
 _mathjax = os.environ.get("RECTIPOSE_DOCS_MATHJAX")

@@ -1,6 +1,6 @@
 """The end-to-end study: predict, reconstruct, rectify, leave one subject out.
 
-:func:`loso_study` runs the whole path a user of rectipose follows, on a table
+:func:`~rectipose.study.loso_study` runs the whole path a user of rectipose follows, on a table
 of measured (or simulated, see :mod:`rectipose.simulate`) reach postures:
 
 1. for each subject, fit :class:`rectipose.predict.AnglePredictor` on the
@@ -103,7 +103,7 @@ def read_table(path) -> Any:
 
 @dataclass
 class StudyResult:
-    """Outcome of :func:`loso_study`.
+    """Outcome of :func:`~rectipose.study.loso_study`.
 
     Attributes
     ----------

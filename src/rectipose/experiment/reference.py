@@ -6,7 +6,7 @@ coordinates nor the car are published. We write down a plausible set instead
 (constructed, not measured) and derive the angles the same way, with
 :func:`rectipose.fitting.fit_angles`.
 
-Frame (:data:`VEHICLE_POINTS`): origin at the driver's H-point (SAE J826, the
+Frame (:data:`~rectipose.experiment.VEHICLE_POINTS`): origin at the driver's H-point (SAE J826, the
 hip pivot on the seat centreline), axes as the model's (ISB): ``X`` forward,
 ``Y`` up, ``Z`` to the right (towards the centre console of a left-hand-drive
 car). In SAE J1100 vehicle axes (``X`` rearward, ``Y`` right, ``Z`` up) a
@@ -69,7 +69,7 @@ class ReferencePosture(NamedTuple):
     Attributes
     ----------
     theta : ndarray, shape (dof,)
-        Angles fitted to :data:`VEHICLE_POINTS`, radians.
+        Angles fitted to :data:`~rectipose.experiment.VEHICLE_POINTS`, radians.
     points : ndarray, shape (n_points, 3)
         Forward kinematics of ``theta`` (root at the origin), mm.
     target : ndarray, shape (3,)

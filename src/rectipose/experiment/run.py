@@ -204,7 +204,7 @@ def reproduce(
         Default :func:`rectipose.models.seated_reach`.
     bias_signs : mapping of str to float, optional
         Factors on the bias of named angles (e.g.
-        :data:`rectipose.experiment.schemes.ISB_BIAS_SIGNS`).
+        :data:`rectipose.experiment.ISB_BIAS_SIGNS`).
     backend : str, default "auto"
         Rectification backend (see :func:`rectipose.rectify`).
     progress : callable, optional

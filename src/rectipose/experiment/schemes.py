@@ -11,7 +11,7 @@ ratio 1:2:3 "for the angles associated with the sternum, shoulder and elbow"
   convention: see :ref:`the seated-reach model <seated-reach-model>`).
 
 Which angle belongs to which group is not published. Two readings are
-plausible (:data:`GROUPINGS`):
+plausible (:data:`~rectipose.experiment.GROUPINGS`):
 
 - ``"joint"`` (our default): by the joint the angle rotates, named as the
   paper names its angles. The sternoclavicular joint is at the sternum, and
@@ -142,11 +142,11 @@ def angle_sd_bias(
     scheme : Scheme or str
         A scheme or its name in :data:`SCHEMES`.
     grouping : str or mapping
-        A name in :data:`GROUPINGS`, or ``{group: angle names}`` covering every angle.
+        A name in :data:`~rectipose.experiment.GROUPINGS`, or ``{group: angle names}`` covering every angle.
     linkage : Linkage
         The model (for the angle order).
     bias_signs : mapping of str to float, optional
-        Factors applied to the bias of the named angles (e.g. :data:`ISB_BIAS_SIGNS`).
+        Factors applied to the bias of the named angles (e.g. :data:`~rectipose.experiment.ISB_BIAS_SIGNS`).
 
     Returns
     -------

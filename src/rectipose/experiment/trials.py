@@ -95,7 +95,7 @@ def run_trials(
         True angles and target.
     scheme : Scheme
     grouping : str or mapping
-        See :func:`rectipose.experiment.schemes.angle_sd_bias`.
+        See :func:`rectipose.experiment.angle_sd_bias`.
     n_trials : int
     rng : numpy.random.Generator
         Source of the perturbations.

@@ -19,10 +19,13 @@ column                        meaning
                               only those coordinates, the others stay free)
 ``<point>_<axis>``            point coordinates: fit input; forward/rectify output
 ``<angle>_rectified``         rectified angle, same unit as the input angles
-``converged``, ``iterations``, ``residual_<unit>``, ``mahalanobis``, ``status``
-                              per-row diagnostics of rectify; ``residual_<unit>``
-                              is the miss, the Euclidean norm over all
+``converged``                 rectify diagnostics, per row: constraint(s) met
+``iterations``                rectify: updates applied
+``residual_<unit>``           rectify: the miss, the Euclidean norm over all
                               constrained coordinates of all constrained points
+``mahalanobis``               rectify: Mahalanobis distance of the rectified
+                              angles from the prediction
+``status``                    rectify: ``ok`` or the reason the row was not solved
 ``outside_limits``            rectify: the prediction lies outside the model's
                               range of motion (checked with or without
                               ``--limits``; False for a model without limits)
