@@ -111,8 +111,15 @@ def random_tree(
 
 
 #: The drive demo's prior as table SDs: degrees for angles, mm for the pelvis slides (0: at the H-point).
-DRIVE_SD = {"*": 5.0, "pelvis_tilt": 2.0, "pelvis_list": 2.0, "pelvis_rotation": 2.0,
-            "pelvis_tx": 0.0, "pelvis_ty": 0.0, "pelvis_tz": 0.0}
+DRIVE_SD = {
+    "*": 5.0,
+    "pelvis_tilt": 2.0,
+    "pelvis_list": 2.0,
+    "pelvis_rotation": 2.0,
+    "pelvis_tx": 0.0,
+    "pelvis_ty": 0.0,
+    "pelvis_tz": 0.0,
+}
 
 
 def drive_table(n: int, seed: int = 1):

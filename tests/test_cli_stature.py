@@ -75,8 +75,12 @@ def test_models_describes_the_scaled_lengths(capsys):
 @pytest.mark.parametrize("value", ["abc", "0", "-170", "inf", "nan"])
 def test_bad_stature_is_one_line_exit_2(tmp_path, capsys, value):
     out = tmp_path / "out.csv"
-    one_line_exit_2(capsys, ["forward", "-", "-o", str(out), "-m", "whole-body", "--stature", value],
-                    "--stature", repr(value))
+    one_line_exit_2(
+        capsys,
+        ["forward", "-", "-o", str(out), "-m", "whole-body", "--stature", value],
+        "--stature",
+        repr(value),
+    )
     assert not out.exists()
 
 
@@ -84,11 +88,19 @@ def test_bad_stature_is_one_line_exit_2(tmp_path, capsys, value):
 def test_stature_for_a_model_without_one_is_one_line_exit_2(tmp_path, capsys, kind):
     """A planar arm or a model file has its own lengths: --stature is refused, naming the option and the
     models that take it, before any work (nothing written)."""
-    spec = "planar:300,250" if kind == "planar" else os.path.join(os.path.dirname(__file__), "..",
-                                                                   "examples", "tree_floating.toml")
+    spec = (
+        "planar:300,250"
+        if kind == "planar"
+        else os.path.join(os.path.dirname(__file__), "..", "examples", "tree_floating.toml")
+    )
     out = tmp_path / "out.csv"
-    err = one_line_exit_2(capsys, ["rectify", "-", "-o", str(out), "-m", spec, "--stature", "1700"],
-                          "--stature", "seated-reach, whole-body", "--lengths")
+    err = one_line_exit_2(
+        capsys,
+        ["rectify", "-", "-o", str(out), "-m", spec, "--stature", "1700"],
+        "--stature",
+        "seated-reach, whole-body",
+        "--lengths",
+    )
     assert repr(spec) in err
     assert not out.exists()
     one_line_exit_2(capsys, ["models", spec, "--stature", "1700"], "--stature")
@@ -97,7 +109,17 @@ def test_stature_for_a_model_without_one_is_one_line_exit_2(tmp_path, capsys, ki
 def test_rectify_motion_takes_stature_too(tmp_path, capsys):
     """rectify-motion shares the model options: --stature with a model file is refused the same way."""
     out = tmp_path / "out.csv"
-    argv = ["rectify-motion", "-", "-o", str(out), "-m", "planar:300,250", "--stature", "1700",
-            "--time-scale", "0.1"]
+    argv = [
+        "rectify-motion",
+        "-",
+        "-o",
+        str(out),
+        "-m",
+        "planar:300,250",
+        "--stature",
+        "1700",
+        "--time-scale",
+        "0.1",
+    ]
     one_line_exit_2(capsys, argv, "--stature", "'planar:300,250'")
     assert not out.exists()

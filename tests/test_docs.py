@@ -34,9 +34,25 @@ def site(tmp_path_factory):
     env = dict(os.environ, MPLBACKEND="Agg", RECTIPOSE_DOCS_INTERSPHINX="off")
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "src"), env.get("PYTHONPATH", "")])
     proc = subprocess.run(
-        [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html", str(DOCS), str(out),
-         "-d", str(tmp_path_factory.mktemp("doctrees"))],
-        cwd=ROOT, env=env, capture_output=True, text=True, timeout=900,
+        [
+            sys.executable,
+            "-m",
+            "sphinx",
+            "-W",
+            "--keep-going",
+            "-q",
+            "-b",
+            "html",
+            str(DOCS),
+            str(out),
+            "-d",
+            str(tmp_path_factory.mktemp("doctrees")),
+        ],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=900,
     )
     assert proc.returncode == 0, f"sphinx -W failed:\n{proc.stderr[-6000:]}"
     return out
@@ -44,9 +60,15 @@ def site(tmp_path_factory):
 
 def test_build_succeeds_with_key_pages(site):
     """Warnings are errors, and the front page, a tutorial, the rectify API page and a gallery page exist."""
-    for page in ["index.html", "tutorials/reproduce.html", "tutorials/tables.html",
-                 "reference/generated/rectipose.rectify.html", "auto_examples/index.html",
-                 "auto_examples/plot_stick_figures.html", "explanation/method.html"]:
+    for page in [
+        "index.html",
+        "tutorials/reproduce.html",
+        "tutorials/tables.html",
+        "reference/generated/rectipose.rectify.html",
+        "auto_examples/index.html",
+        "auto_examples/plot_stick_figures.html",
+        "explanation/method.html",
+    ]:
         assert (site / page).is_file(), page
     rectify_page = (site / "reference/generated/rectipose.rectify.html").read_text()
     assert "shape (..., dof)" in rectify_page and "Rectification" in rectify_page
@@ -91,9 +113,17 @@ def test_api_reference_covers_all():
     text = (DOCS / "reference" / "api.rst").read_text()
     listed = set(re.findall(r"^   ([\w.]+)$", text, flags=re.M))
     missing = []
-    for modname in ["rectipose", "rectipose.covariance", "rectipose.models", "rectipose.tables",
-                    "rectipose.io",
-                    "rectipose.predict", "rectipose.simulate", "rectipose.study", "rectipose.experiment"]:
+    for modname in [
+        "rectipose",
+        "rectipose.covariance",
+        "rectipose.models",
+        "rectipose.tables",
+        "rectipose.io",
+        "rectipose.predict",
+        "rectipose.simulate",
+        "rectipose.study",
+        "rectipose.experiment",
+    ]:
         if _missing("pandas") and modname in ("rectipose.tables", "rectipose.study", "rectipose.simulate"):
             continue
         module = importlib.import_module(modname)
@@ -126,8 +156,9 @@ def test_rst_code_runs(path, monkeypatch):
     if "import dask" in path.read_text() and _missing("dask", "pyarrow"):
         pytest.skip(f"needs {', '.join(_missing('dask', 'pyarrow'))} (the dask and parquet extras)")
     monkeypatch.chdir(ROOT)
-    result = doctest.testfile(str(path), module_relative=False,
-                              optionflags=doctest.NORMALIZE_WHITESPACE | doctest.ELLIPSIS)
+    result = doctest.testfile(
+        str(path), module_relative=False, optionflags=doctest.NORMALIZE_WHITESPACE | doctest.ELLIPSIS
+    )
     assert result.attempted > 0
     assert result.failed == 0
 
@@ -147,14 +178,16 @@ def test_api_pages_have_no_raw_markup(site):
         body = re.sub(r"<(script|style)\b.*?</\1>", "", html, flags=re.S)
         text = re.sub(r"<[^>]+>", "", body)
         for match in RAW_MARKUP.finditer(text):
-            leftovers.append(f"{page.name}: ...{text[max(0, match.start() - 60):match.end() + 20]!r}...")
+            leftovers.append(f"{page.name}: ...{text[max(0, match.start() - 60) : match.end() + 20]!r}...")
     assert not leftovers, "\n".join(leftovers[:20])
 
 
 def test_explanation_and_tutorial_show_gallery_figures(site):
     """The method page and the whole-body tutorial embed their gallery figures, and the images were copied."""
-    for page, stem in [("explanation/method.html", "plot_paper_vs_exact"),
-                       ("tutorials/whole_body.html", "plot_drive")]:
+    for page, stem in [
+        ("explanation/method.html", "plot_paper_vs_exact"),
+        ("tutorials/whole_body.html", "plot_drive"),
+    ]:
         html = (site / page).read_text(encoding="utf-8")
         found = re.findall(rf'<img[^>]+src="([^"]*sphx_glr_{stem}_001\.png)"', html)
         assert found, page

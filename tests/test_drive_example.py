@@ -40,9 +40,10 @@ def test_rectified_driver_meets_the_wheel_pedal_floor_and_h_point(method):
         assert abs(np.linalg.norm(d) - 190.0) < 1e-6 and abs(d @ axis) < 1e-6  # on the rim
         angle = np.degrees(np.arctan2(d @ right, d @ up))  # clockwise from the top, as the driver sees it
         assert abs(angle - clock * 60.0) < 1e-6
-        assert abs(np.linalg.norm(before[hand] - drive.WHEEL_CENTRE) - 190.0) > 5.0 or abs(
-            (before[hand] - drive.WHEEL_CENTRE) @ axis
-        ) > 5.0
+        assert (
+            abs(np.linalg.norm(before[hand] - drive.WHEEL_CENTRE) - 190.0) > 5.0
+            or abs((before[hand] - drive.WHEEL_CENTRE) @ axis) > 5.0
+        )
     np.testing.assert_allclose(pts["right_heel"], [480.0, -500.0, 130.0], atol=1e-6)
     np.testing.assert_allclose(pts["right_ball"][1:], [-440.0, 140.0], atol=1e-6)
     assert abs(pts["left_heel"][1] - (-500.0)) < 1e-6
@@ -106,8 +107,11 @@ def test_bad_out_is_one_line_exit_2_and_creates_nothing(tmp_path, capsys, where)
 
 @pytest.mark.parametrize(
     "argv, option",
-    [(["demo", "--out", "x"], "--out"), (["demo", "reach", "--no-plot"], "--no-plot"),
-     (["demo", "drive", "--out", "x", "--no-plot"], "--out or --no-plot")],
+    [
+        (["demo", "--out", "x"], "--out"),
+        (["demo", "reach", "--no-plot"], "--no-plot"),
+        (["demo", "drive", "--out", "x", "--no-plot"], "--out or --no-plot"),
+    ],
 )
 def test_options_that_do_not_apply_are_one_line_exit_2(tmp_path, capsys, monkeypatch, argv, option):
     monkeypatch.chdir(tmp_path)
@@ -144,7 +148,11 @@ def test_script_runs_from_the_command_line(tmp_path):
     env = dict(os.environ, MPLBACKEND="Agg")
     proc = subprocess.run(
         [sys.executable, str(SCRIPT), "--out", str(tmp_path / "figs")],
-        capture_output=True, text=True, env=env, timeout=120, check=False,
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+        check=False,
     )
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "figs" / "drive.png").stat().st_size > 10_000

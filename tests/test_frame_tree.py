@@ -86,6 +86,7 @@ def test_a_bad_row_is_flagged_and_does_not_sink_the_others():
     assert out.loc[4, "status"] == "missing value"
     good = [0, 1, 3, 5]
     assert out.loc[good, "status"].tolist() == ["ok"] * 4
-    alone = rectify_frame(frame.loc[good].reset_index(drop=True), "whole-body", sd=DRIVE_SD, method="exact",
-                          limits=True)
+    alone = rectify_frame(
+        frame.loc[good].reset_index(drop=True), "whole-body", sd=DRIVE_SD, method="exact", limits=True
+    )
     np.testing.assert_allclose(rectified_theta(body, out.loc[good]), rectified_theta(body, alone), atol=1e-9)

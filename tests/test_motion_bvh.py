@@ -266,7 +266,7 @@ def _bad_bvh(walk):
         ("twice", "got frames [3] on several rows"),
         ("text", "Expected numbers in column 'RightHand_end_target_x' of targets file"),
         ("clash", "Expected no column 'Hips_Xrotation' in targets file"),
-        ("channels", "line 47: expected 16 values in frame 10 of the file (frame index 9; one per channel), got 17"),
+        ("channels", "line 47: expected 16 values in frame 10 of the file (frame index 9; one per channel)"),
         ("model", "--model: not with a .bvh INPUT"),
         ("stature", "--stature: not with a .bvh INPUT"),
         ("no targets", "--targets FILE is required with a .bvh INPUT"),

@@ -25,10 +25,16 @@ def posture_model(tree, slide_sd=(15.0, 20.0, 10.0)):
     """Standing on the right leg, the right foot placed on targets; slides in mm, angles in degrees."""
     names = tree.coordinate_names
     slides = [n for n in SLIDES if n in names]
-    neutral = dict.fromkeys(names, 0.0) | {"right_hip_flexion": 20.0, "right_knee_flexion": -30.0,
-                                          "left_knee_flexion": -10.0}
-    prior = dict.fromkeys(names, 5.0) | dict.fromkeys(slides, 0.0) | {
-        "right_hip_flexion": 25.0, "right_knee_flexion": 25.0, "right_hip_adduction": 10.0}
+    neutral = dict.fromkeys(names, 0.0) | {
+        "right_hip_flexion": 20.0,
+        "right_knee_flexion": -30.0,
+        "left_knee_flexion": -10.0,
+    }
+    prior = (
+        dict.fromkeys(names, 5.0)
+        | dict.fromkeys(slides, 0.0)
+        | {"right_hip_flexion": 25.0, "right_knee_flexion": 25.0, "right_hip_adduction": 10.0}
+    )
     subject = dict.fromkeys(names, 3.0) | dict(zip(slides, slide_sd))
     trial = dict.fromkeys(names, 2.0) | dict.fromkeys(slides, 5.0)
     if slides:
@@ -36,14 +42,20 @@ def posture_model(tree, slide_sd=(15.0, 20.0, 10.0)):
     return PostureModel(neutral=neutral, prior_sd=prior, subject_sd=subject, trial_sd=trial)
 
 
-REGION = ReachRegion(origin="right_hip", arm=("right_thigh", "right_shank"), radius=(0.75, 0.9),
-                     azimuth=(-20.0, 20.0), elevation=(-80.0, -50.0))
+REGION = ReachRegion(
+    origin="right_hip",
+    arm=("right_thigh", "right_shank"),
+    radius=(0.75, 0.9),
+    azimuth=(-20.0, 20.0),
+    elevation=(-80.0, -50.0),
+)
 
 
 @pytest.fixture(scope="module")
 def population(tree):
-    return simulate(4, 12, seed=3, linkage=tree, posture=posture_model(tree), region=REGION,
-                    point="right_ankle")
+    return simulate(
+        4, 12, seed=3, linkage=tree, posture=posture_model(tree), region=REGION, point="right_ankle"
+    )
 
 
 def test_simulated_tree_table_has_slides_in_mm_and_angles_in_degrees(tree, population):
@@ -58,8 +70,11 @@ def test_simulated_tree_table_has_slides_in_mm_and_angles_in_degrees(tree, popul
     # the pelvis slides vary by the subject and trial SDs given in mm (15-20 and 5 mm): were they
     # taken for degrees, they would vary by well under 1 mm
     assert 5.0 < df["pelvis_ty"].std() < 60.0 and abs(df["pelvis_ty"].mean() - 900.0) < 60.0
-    table = np.where(tree.is_slide, df[list(tree.coordinate_names)].to_numpy(),
-                     np.deg2rad(df[list(tree.coordinate_names)].to_numpy()))
+    table = np.where(
+        tree.is_slide,
+        df[list(tree.coordinate_names)].to_numpy(),
+        np.deg2rad(df[list(tree.coordinate_names)].to_numpy()),
+    )
     lengths = df[list(tree.segment_names)].to_numpy()
     pts = tree.forward(table, lengths)
     cols = [f"{p}_{a}" for p in tree.point_names for a in "xyz"]
@@ -105,20 +120,28 @@ def test_study_on_a_tree_without_slides_takes_lengths_from_each_parent():
     from rectipose.study import loso_study
 
     legs = Linkage.from_toml(TOML)
-    pelvis = dataclasses.replace(legs.segments[0], length=900.0, direction=(0.0, 1.0, 0.0), slides=None,
-                                 slide_names=None, slide_limits=None)
+    pelvis = dataclasses.replace(
+        legs.segments[0],
+        length=900.0,
+        direction=(0.0, 1.0, 0.0),
+        slides=None,
+        slide_names=None,
+        slide_limits=None,
+    )
     fixed = Linkage([pelvis, *legs.segments[1:]], root="floor")
     assert fixed.is_tree and not fixed.has_slides
     model = posture_model(fixed)
     pop = simulate(3, 12, seed=5, linkage=fixed, posture=model, region=REGION, point="right_ankle")
     df = pop.to_frame()
     no_lengths = df.drop(columns=list(fixed.segment_names))
-    res = loso_study(no_lengths, linkage=fixed, methods=("exact",), limits=(False,), degree=1,
-                     covariances=("diagonal",))
+    res = loso_study(
+        no_lengths, linkage=fixed, methods=("exact",), limits=(False,), degree=1, covariances=("diagonal",)
+    )
     assert "segment lengths taken from the joint coordinates (no length columns)" in res.notes
     assert not [n for n in res.notes if "differ" in n], res.notes
-    with_lengths = loso_study(df, linkage=fixed, methods=("exact",), limits=(False,), degree=1,
-                              covariances=("diagonal",))
+    with_lengths = loso_study(
+        df, linkage=fixed, methods=("exact",), limits=(False,), degree=1, covariances=("diagonal",)
+    )
     np.testing.assert_allclose(res.before, with_lengths.before, atol=1e-6)
 
 

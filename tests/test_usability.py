@@ -154,8 +154,9 @@ def test_missing_matplotlib_is_a_one_line_hint_before_any_work(monkeypatch, tmp_
 def test_os_errors_are_one_line(tmp_path, capsys):
     """An output path that is a directory (here for commands without their own file checks)."""
     (tmp_path / "d.json").mkdir()
-    status, err = run(["reproduce", "--trials", "2", "--boot", "5", "--quiet", "--json", tmp_path / "d.json"],
-                      capsys)
+    status, err = run(
+        ["reproduce", "--trials", "2", "--boot", "5", "--quiet", "--json", tmp_path / "d.json"], capsys
+    )
     assert_one_line_error(status, err)
     (tmp_path / "d.csv").mkdir()
     status, err = run(["simulate", "--subjects", "2", "--targets", "2", "-o", tmp_path / "d.csv"], capsys)
@@ -163,8 +164,10 @@ def test_os_errors_are_one_line(tmp_path, capsys):
 
 
 def test_missing_dependency_message_is_one_line_for_pandas_engine_errors():
-    exc = ImportError("Unable to find a usable engine; tried using: 'pyarrow', 'fastparquet'.\nA suitable "
-                      "version of pyarrow or fastparquet is required for parquet support.")
+    exc = ImportError(
+        "Unable to find a usable engine; tried using: 'pyarrow', 'fastparquet'.\nA suitable "
+        "version of pyarrow or fastparquet is required for parquet support."
+    )
     message = cli.missing_dependency_message(exc)
     assert "\n" not in message and "rectipose[parquet]" in message
     other = cli.missing_dependency_message(ModuleNotFoundError("No module named 'foo'", name="foo"))

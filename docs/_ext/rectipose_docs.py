@@ -105,8 +105,15 @@ class StatusesDirective(SphinxDirective):
             value = getattr(result, attr, None)
             if isinstance(value, str):
                 by_value[value] = (attr, " ".join(line.strip() for line in comment if line.strip()))
-        lines = [".. list-table::", "   :header-rows: 1", "   :widths: 25 20 55", "",
-                 "   * - ``status``", "     - constant", "     - meaning"]
+        lines = [
+            ".. list-table::",
+            "   :header-rows: 1",
+            "   :widths: 25 20 55",
+            "",
+            "   * - ``status``",
+            "     - constant",
+            "     - meaning",
+        ]
         for value in result.STATUSES:
             attr, text = by_value.get(value, ("", ""))
             if not text:

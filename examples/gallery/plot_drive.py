@@ -42,8 +42,10 @@ print(res.status, f"({body.dof} coordinates, 12 constraint rows)")
 # How far each constrained point was from its target, and is after (mm, over the
 # constrained axes only):
 
-for point, (before, after) in zip(target, zip(drive.misses(body, prediction, target).values(),
-                                              drive.misses(body, res.theta, target).values())):
+for point, (before, after) in zip(
+    target,
+    zip(drive.misses(body, prediction, target).values(), drive.misses(body, res.theta, target).values()),
+):
     print(f"{point:11s} {before:6.1f} mm -> {after:.1e} mm")
 
 # %%
@@ -51,8 +53,10 @@ for point, (before, after) in zip(target, zip(drive.misses(body, prediction, tar
 
 change = np.where(body.is_slide, 0.0, np.rad2deg(res.theta - prediction))  # angles only
 for i in np.argsort(-np.abs(change))[:8]:
-    print(f"{body.coordinate_names[i]:26s} {np.rad2deg(prediction[i]):7.1f} -> "
-          f"{np.rad2deg(res.theta[i]):7.1f} deg")
+    print(
+        f"{body.coordinate_names[i]:26s} {np.rad2deg(prediction[i]):7.1f} -> "
+        f"{np.rad2deg(res.theta[i]):7.1f} deg"
+    )
 print("pelvis slides (mm):", res.theta[body.is_slide].tolist())
 
 # %%

@@ -24,12 +24,12 @@ theta = np.deg2rad([30.0, 50.0, 30.0, 20.0])
 target = np.array([-60.0, 560.0])
 
 fig, axes = plt.subplots(1, 2, figsize=(10, 5), sharex=True, sharey=True)
-for ax, (title, sd) in zip(axes, [("equal SDs (8 deg each)", [8, 8, 8, 8]),
-                                  ("stiff shoulder (2, 15, 15, 15 deg)", [2, 15, 15, 15])]):
+for ax, (title, sd) in zip(
+    axes, [("equal SDs (8 deg each)", [8, 8, 8, 8]), ("stiff shoulder (2, 15, 15, 15 deg)", [2, 15, 15, 15])]
+):
     cov = covariance.diagonal(sd, degrees=True)
     res = rectipose.rectify(arm, theta, target, cov, method="exact", backend="numpy")
-    rectipose.plot.posture(arm.forward(theta), ax=ax, ellipsoids=False, color="0.6",
-                           label="predicted")
+    rectipose.plot.posture(arm.forward(theta), ax=ax, ellipsoids=False, color="0.6", label="predicted")
     rectipose.plot.posture(res, ax=ax, names=arm.point_names, label="rectified, 95% ellipses")
     ax.plot(*target, "x", color="C3", ms=10, mew=2, label="target")
     ax.set_title(title)

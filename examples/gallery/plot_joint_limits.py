@@ -33,8 +33,10 @@ cov = covariance.diagonal([2, 4, 8], degrees=True)  # the wrist is the least cer
 free = rectipose.rectify(arm, theta, target, cov, method="exact", backend="numpy")
 held = rectipose.rectify(arm, theta, target, cov, method="exact", limits=True, backend="numpy")
 for name, res in [("no limits", free), ("limits=True", held)]:
-    print(f"{name:12s} angles {np.round(np.rad2deg(res.theta), 1)} deg, status {res.status}, "
-          f"distance {float(res.distance):.2f}")
+    print(
+        f"{name:12s} angles {np.round(np.rad2deg(res.theta), 1)} deg, status {res.status}, "
+        f"distance {float(res.distance):.2f}"
+    )
 print("at_limit:", dict(zip(arm.angle_names, held.at_limit.tolist())))
 
 # %%
@@ -45,8 +47,7 @@ print("at_limit:", dict(zip(arm.angle_names, held.at_limit.tolist())))
 fig, ax = plt.subplots(figsize=(6, 6))
 rectipose.plot.posture(arm.forward(theta), ax=ax, ellipsoids=False, color="0.6", label="predicted")
 rectipose.plot.posture(free.points, ax=ax, color="C3", label="rectified, no limits")
-rectipose.plot.posture(held, ax=ax, color="C0", label="rectified within limits",
-                       names=arm.point_names)
+rectipose.plot.posture(held, ax=ax, color="C0", label="rectified within limits", names=arm.point_names)
 ax.plot(*target, "x", color="k", ms=10, mew=2, label="target")
 ax.set_aspect("equal")
 ax.legend(loc="lower left", fontsize=8)

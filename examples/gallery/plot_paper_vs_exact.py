@@ -42,12 +42,18 @@ def kkt_share(res):
 
 gap = paper.distance[ok] - exact.distance[ok]
 print(f"{ok.sum()} of {len(theta)} predictions solved by both")
-print(f"iterations: paper median {np.median(paper.iterations[ok]):.0f}, "
-      f"exact median {np.median(exact.iterations[ok]):.0f}")
-print(f"Mahalanobis distance, paper minus exact: median {np.median(gap):.2e}, "
-      f"max {gap.max():.2e}, min {gap.min():.1e}")
-print(f"KKT share off the row space: paper median {np.median(kkt_share(paper)[ok]):.1e}, "
-      f"exact max {kkt_share(exact)[ok].max():.1e}")
+print(
+    f"iterations: paper median {np.median(paper.iterations[ok]):.0f}, "
+    f"exact median {np.median(exact.iterations[ok]):.0f}"
+)
+print(
+    f"Mahalanobis distance, paper minus exact: median {np.median(gap):.2e}, "
+    f"max {gap.max():.2e}, min {gap.min():.1e}"
+)
+print(
+    f"KKT share off the row space: paper median {np.median(kkt_share(paper)[ok]):.1e}, "
+    f"exact max {kkt_share(exact)[ok].max():.1e}"
+)
 diff = np.rad2deg(np.abs(paper.theta - exact.theta)[ok]).max(axis=-1)
 print(f"largest angle difference per posture: median {np.median(diff):.3f} deg, max {diff.max():.2f} deg")
 

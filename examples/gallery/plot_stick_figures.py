@@ -24,8 +24,10 @@ cov = covariance.diagonal([1, 1, 2, 2, 2, 2, 3], degrees=True)  # SDs 1:2:3 (sch
 
 res = rectipose.rectify(arm, theta, true.target, cov, method="exact", backend="numpy")
 before = arm.forward(theta)
-print(f"hand misses the target by {np.linalg.norm(before[-1] - true.target):.1f} mm before, "
-      f"{float(res.residual):.1e} mm after")
+print(
+    f"hand misses the target by {np.linalg.norm(before[-1] - true.target):.1f} mm before, "
+    f"{float(res.residual):.1e} mm after"
+)
 for name, old, new in zip(arm.angle_names, np.rad2deg(theta), np.rad2deg(res.theta)):
     print(f"{name:22s} {old:7.1f} -> {new:7.1f} deg")
 
@@ -36,8 +38,11 @@ for name, old, new in zip(arm.angle_names, np.rad2deg(theta), np.rad2deg(res.the
 # projected on each plane. The hand's correction is spread over the chain; how far each joint
 # is from its true position before and after:
 
-for name, b, a in zip(arm.point_names[1:], np.linalg.norm(before - true.points, axis=-1)[1:],
-                      np.linalg.norm(res.points - true.points, axis=-1)[1:]):
+for name, b, a in zip(
+    arm.point_names[1:],
+    np.linalg.norm(before - true.points, axis=-1)[1:],
+    np.linalg.norm(res.points - true.points, axis=-1)[1:],
+):
     print(f"{name:9s} {b:5.1f} mm -> {a:5.1f} mm")
 
 # %%
@@ -50,8 +55,7 @@ fig, axes = plt.subplots(1, 2, figsize=(11, 5))
 for ax, (view, (cols, xlabel, ylabel)) in zip(axes, views.items()):
     rectipose.plot.posture(true.points[:, cols], ax=ax, color="k", label="true")
     rectipose.plot.posture(before[:, cols], ax=ax, color="C3", label="predicted")
-    rectipose.plot.posture(res.points[:, cols], ax=ax, color="C0", label="rectified",
-                           names=arm.point_names)
+    rectipose.plot.posture(res.points[:, cols], ax=ax, color="C0", label="rectified", names=arm.point_names)
     ax.set(title=f"{view} view", xlabel=xlabel, ylabel=ylabel, aspect="equal")
     if view == "top":
         ax.invert_yaxis()  # Z right points down the page when seen from above, X forward

@@ -121,6 +121,7 @@ class Names(list):
     def __deepcopy__(self, memo: dict) -> Names:
         return self
 
+
 _AXES = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
 
 
@@ -466,8 +467,10 @@ class Linkage:
         self.segment_names = Names(s.name for s in segments)
         self.point_names = Names([self.root, *(s.point for s in segments)])
         for what, names in (
-            ("angle" if not any(s._slides for s in segments) else "coordinate (angle or slide)",
-             self.coordinate_names),
+            (
+                "angle" if not any(s._slides for s in segments) else "coordinate (angle or slide)",
+                self.coordinate_names,
+            ),
             ("segment", self.segment_names),
             ("point", self.point_names),
         ):
@@ -832,8 +835,16 @@ class Linkage:
         if not isinstance(data, Mapping):
             raise ValueError(f"Expected a model as a mapping of keys, got {type(data).__name__}")
         known = {
-            "name", "dim", "unit", "root", "segment", "description",
-            "root_position", "root_rotation", "root_euler", "root_deg",
+            "name",
+            "dim",
+            "unit",
+            "root",
+            "segment",
+            "description",
+            "root_position",
+            "root_rotation",
+            "root_euler",
+            "root_deg",
         }
         unknown = set(data) - known
         if unknown:
@@ -1024,6 +1035,7 @@ def _segment_from_dict(i: int, raw: Mapping[str, Any], dim: int) -> Segment:
     sizes = (2,) if dim == 2 else (2, 3)
     if "direction" in raw and not _is_real_vector(raw["direction"], sizes):
         raise bad("direction", f"a list of {' or '.join(map(str, sizes))} numbers (the model is {dim}-D)")
+
     def check_axes(key: str, example: str) -> None:
         value = raw[key]
         ok = isinstance(value, str) or (

@@ -72,9 +72,7 @@ def _points(obj: Any, index: Any) -> tuple[np.ndarray, Rectification | None]:
     return np.asarray(obj, dtype=float), None
 
 
-def _parents(
-    linkage: Any, parents: Any, res: Rectification | None, n_points: int
-) -> np.ndarray | None:
+def _parents(linkage: Any, parents: Any, res: Rectification | None, n_points: int) -> np.ndarray | None:
     """Each segment's proximal point index, shape (n_points - 1,), or None for a serial chain."""
     if linkage is not None and parents is not None:
         raise ValueError("Expected linkage or parents, not both, got both")

@@ -45,6 +45,7 @@ def _coordinates_what(linkage: Linkage, unit: str) -> str:
         return f"angle of model {linkage.name!r}, {unit}"
     return f"coordinate of model {linkage.name!r}, angles in {unit}, slides in {linkage.unit}"
 
+
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
 
