@@ -1508,9 +1508,13 @@ def _lagrangian_hessian(n, dof, rank, H, used, l_row, l_col, l_val, l_diag, T, H
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
 def _null_basis(n, m, rank, G, A, V, HB, Q2):
-    """Orthonormal basis ``Q2 (rank x (rank - m))`` of the null space of ``G`` (Householder QR of ``G^T``)."""
+    """Householder QR of ``G^T``: reflectors ``H_j = I - HB[j] v_j v_j^T`` (``v_j`` in ``V``, 0 above ``j``).
+
+    ``Q = H_0 ... H_{m-1}``; its last ``rank - m`` columns are an orthonormal basis
+    of the null space of ``G`` (never formed: :func:`_reduced` and :func:`_reflect`
+    apply the reflectors). ``Q2[:BLOCK]`` is scratch.
+    """
     B = BLOCK
-    nn = rank - m
     for i in range(rank):
         for j in range(m):
             a = (i * m + j) * B
@@ -1564,53 +1568,81 @@ def _null_basis(n, m, rank, G, A, V, HB, Q2):
                 a = (i * m + c) * B
                 for b in range(n):
                     A[a + b] -= HB[j * B + b] * Q2[b] * V[v + b]
-    # Q2 = H_0 ... H_{m-1} [0; I]
-    for c in range(nn):
-        for i in range(rank):
-            o = (i * nn + c) * B
-            val = 1.0 if i == m + c else 0.0
-            for b in range(n):
-                Q2[o + b] = val
-    for j in range(m - 1, -1, -1):
-        for c in range(nn):
-            for b in range(n):
-                A[b] = 0.0
-            for i in range(j, rank):
-                v = (j * rank + i) * B
-                o = (i * nn + c) * B
-                for b in range(n):
-                    A[b] += V[v + b] * Q2[o + b]
-            for i in range(j, rank):
-                v = (j * rank + i) * B
-                o = (i * nn + c) * B
-                for b in range(n):
-                    Q2[o + b] -= HB[j * B + b] * A[b] * V[v + b]
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
-def _reduced(n, rank, nn, HZ, Q2, T2, RR):
-    """``RR = Q2^T HZ Q2`` (lower triangle)."""
+def _reduced(n, m, rank, nn, HZ, V, HB, M, P, RR, ACC):
+    """``RR = (Q^T HZ Q)[m:, m:]`` (lower triangle), the reduced Hessian in the basis of :func:`_null_basis`.
+
+    Applies the reflectors to both sides of ``HZ`` (copied into ``M``, ``rank x rank``;
+    ``P``: ``rank`` rows of scratch): ``H M H = M - v w^T - w v^T`` with
+    ``p = beta M v`` and ``w = p - (beta / 2) (v^T p) v``. Reflector ``j`` acts on
+    indices ``j..rank-1`` only, and later ones never touch index ``j`` again, so
+    only the trailing block ``M[j:, j:]`` is kept up to date (about ``3 (rank - j)^2``
+    multiply-adds per reflector, instead of forming the basis and two products).
+    """
     B = BLOCK
-    for i in range(rank):
-        for c in range(nn):
-            o = (i * nn + c) * B
+    for i in range(rank * rank):
+        o = i * B
+        for b in range(n):
+            M[o + b] = HZ[o + b]
+    for j in range(m):
+        for i in range(j, rank):
+            o = i * B
             for b in range(n):
-                T2[o + b] = 0.0
-            for k in range(rank):
+                P[o + b] = 0.0
+            for k in range(j, rank):
                 h = (i * rank + k) * B
-                q = (k * nn + c) * B
+                v = (j * rank + k) * B
                 for b in range(n):
-                    T2[o + b] += HZ[h + b] * Q2[q + b]
+                    P[o + b] += M[h + b] * V[v + b]
+        for b in range(n):
+            ACC[b] = 0.0
+        for i in range(j, rank):
+            v = (j * rank + i) * B
+            for b in range(n):
+                ACC[b] += V[v + b] * P[i * B + b]
+        for b in range(n):
+            beta = HB[j * B + b]
+            ACC[b] = 0.5 * beta * beta * ACC[b]
+        for i in range(j, rank):
+            o = i * B
+            v = (j * rank + i) * B
+            for b in range(n):
+                P[o + b] = HB[j * B + b] * P[o + b] - ACC[b] * V[v + b]
+        for i in range(j, rank):
+            vi = (j * rank + i) * B
+            wi = i * B
+            for k in range(j, rank):
+                h = (i * rank + k) * B
+                vk = (j * rank + k) * B
+                wk = k * B
+                for b in range(n):
+                    M[h + b] -= V[vi + b] * P[wk + b] + P[wi + b] * V[vk + b]
     for c1 in range(nn):
         for c2 in range(c1 + 1):
             o = (c1 * nn + c2) * B
+            h = ((m + c1) * rank + (m + c2)) * B
             for b in range(n):
-                RR[o + b] = 0.0
-            for i in range(rank):
-                q = (i * nn + c1) * B
-                t = (i * nn + c2) * B
-                for b in range(n):
-                    RR[o + b] += Q2[q + b] * T2[t + b]
+                RR[o + b] = M[h + b]
+
+
+@njit(cache=_CACHE, fastmath=_FM, _nrt=False)
+def _reflect(n, rank, j, V, HB, X, ACC):
+    """``X = H_j X`` in place (``X``: ``rank`` rows; the reflector of :func:`_null_basis`)."""
+    B = BLOCK
+    for b in range(n):
+        ACC[b] = 0.0
+    for i in range(j, rank):
+        v = (j * rank + i) * B
+        for b in range(n):
+            ACC[b] += V[v + b] * X[i * B + b]
+    for b in range(n):
+        ACC[b] = HB[j * B + b] * ACC[b]
+    for i in range(j, rank):
+        v = (j * rank + i) * B
+        for b in range(n):
+            X[i * B + b] -= ACC[b] * V[v + b]
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
@@ -1860,7 +1892,6 @@ def _null_space_step(
     HB,
     Q2,
     HZ,
-    T2,
     RR,
     RL,
     SH,
@@ -1886,7 +1917,7 @@ def _null_space_step(
     B = BLOCK
     if nn > 0:
         _null_basis(na, m, rank, G, A, HV, HB, Q2)
-        _reduced(na, rank, nn, HZ, Q2, T2, RR)
+        _reduced(na, m, rank, nn, HZ, HV, HB, Q2, V, RR, ACC)
         for b in range(na):
             top = 0.0
             for i in range(nn):
@@ -1935,12 +1966,21 @@ def _null_space_step(
         for r in range(rank):
             for b in range(na):
                 V[r * B + b] = Z[r * B + b] + V[r * B + b]
-        _rmatvec(na, rank, nn, Q2, V, YR)
-        _chol_solve(na, nn, RL, YR, ACC)
+        # Q2^T x = (H_{m-1} ... H_0 x)[m:] and Q2 y = H_0 ... H_{m-1} [0; y]
+        for j in range(m):
+            _reflect(na, rank, j, HV, HB, V, ACC)
         for r in range(nn):
             for b in range(na):
-                YR[r * B + b] = -YR[r * B + b]
-        _matvec(na, rank, nn, Q2, YR, V)
+                YR[r * B + b] = V[(m + r) * B + b]
+        _chol_solve(na, nn, RL, YR, ACC)
+        for r in range(m):
+            for b in range(na):
+                V[r * B + b] = 0.0
+        for r in range(nn):
+            for b in range(na):
+                V[(m + r) * B + b] = -YR[r * B + b]
+        for j in range(m - 1, -1, -1):
+            _reflect(na, rank, j, HV, HB, V, ACC)
         for r in range(rank):
             for b in range(na):
                 DZ[r * B + b] = DZ[r * B + b] + V[r * B + b]
@@ -2210,8 +2250,7 @@ def exact_rows(
         + (max(rank * m, 1) * B)
         + (m * rank * B)
         + (m * B)
-        + (rank * nr * B)
-        + (rank * nr * B)
+        + (rank * rank * B)
         + (nr * nr * B)
         + (nr * nr * B)
         + (nr * B)
@@ -2267,8 +2306,7 @@ def exact_rows(
     A, o = _carve(ws, o, max(rank * m, 1) * B, 37)
     HV, o = _carve(ws, o, m * rank * B, 38)
     HB, o = _carve(ws, o, m * B, 39)
-    Q2, o = _carve(ws, o, rank * nr * B, 40)
-    T2, o = _carve(ws, o, rank * nr * B, 41)
+    Q2, o = _carve(ws, o, rank * rank * B, 40)  # HZ in the null-space basis (_reduced)
     RR, o = _carve(ws, o, nr * nr * B, 42)
     RL, o = _carve(ws, o, nr * nr * B, 43)
     YR, o = _carve(ws, o, nr * B, 44)
@@ -2457,7 +2495,6 @@ def exact_rows(
                     HB,
                     Q2,
                     HZ,
-                    T2,
                     RR,
                     RL,
                     SH,
