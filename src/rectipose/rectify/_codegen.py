@@ -843,10 +843,14 @@ def exact_source(linkage: Any, points: tuple[int, ...], dim: int, diagonal: bool
                 HZ[s][r] = HZ[r][s]
     else:
         T = [[em.dot(H[k], [f"lf{kk}_{s}" for kk in range(dof)]) for s in range(rank)] for k in range(dof)]
-        HZ = [[em.dot([f"lf{k}_{r}" for k in range(dof)], [T[k][s] for k in range(dof)]) for s in range(rank)]
-              for r in range(rank)]  # fmt: skip
+        # the lower triangle, mirrored (``_kernels._lagrangian_hessian``)
+        HZ = [[em.dot([f"lf{k}_{r}" for k in range(dof)], [T[k][s] for k in range(dof)]) if s <= r else 0.0
+               for s in range(rank)] for r in range(rank)]  # fmt: skip
         for r in range(rank):
             HZ[r][r] = em.add(1.0, HZ[r][r])
+        for r in range(rank):
+            for s in range(r):
+                HZ[s][r] = HZ[r][s]
     # Gershgorin's certificate that HZ is positive definite (``_kernels._convexity_certificate``)
     gc: Any = None
     top: Any = 0.0

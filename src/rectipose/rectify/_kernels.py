@@ -1484,8 +1484,9 @@ def _lagrangian_hessian(n, dof, rank, H, used, l_row, l_col, l_val, l_diag, T, H
             h = (k * dof + l_row[e]) * B
             for b in range(n):
                 T[o + b] += H[h + b] * v
+    # the lower triangle of L^T T, mirrored (HZ is symmetric: half the products)
     for r in range(rank):
-        for s in range(rank):
+        for s in range(r + 1):
             o = (r * rank + s) * B
             for b in range(n):
                 HZ[o + b] = 0.0
@@ -1495,7 +1496,7 @@ def _lagrangian_hessian(n, dof, rank, H, used, l_row, l_col, l_val, l_diag, T, H
         k = l_row[e]
         if used[k] == 0:
             continue  # a zero row of T
-        for s in range(rank):
+        for s in range(r + 1):
             o = (r * rank + s) * B
             t = (k * rank + s) * B
             for b in range(n):
@@ -1504,6 +1505,11 @@ def _lagrangian_hessian(n, dof, rank, H, used, l_row, l_col, l_val, l_diag, T, H
         o = (r * rank + r) * B
         for b in range(n):
             HZ[o + b] = 1.0 + HZ[o + b]
+        for s2 in range(r):
+            o = (s2 * rank + r) * B
+            t = (r * rank + s2) * B
+            for b in range(n):
+                HZ[o + b] = HZ[t + b]
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
