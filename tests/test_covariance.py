@@ -34,6 +34,22 @@ def test_check_covariance_rejects(matrix, match):
         covariance.check_covariance(matrix, 2)
 
 
+def test_check_covariance_names_what_is_wrong_with_a_nonzero_matrix():
+    # a non-zero matrix without a positive variance is not "all zero": the message counts the negatives
+    with pytest.raises(ValueError, match="got 10 negative variances") as err:
+        covariance.check_covariance(-np.eye(10), 10, "time_cov")
+    assert "all zero" not in str(err.value)
+    with pytest.raises(ValueError, match="got 1 negative variance on") as err:
+        covariance.check_covariance(np.diag([-2.0, 0.0]), 2)
+    with pytest.raises(ValueError, match="all zero"):
+        covariance.check_covariance(np.zeros((3, 3)), 3)
+    # the eigenvalue is relative to the largest entry, and the message says so (and gives the raw one)
+    m = 1e-3 * np.array([[1.0, 2.0], [2.0, 1.0]])  # eigenvalues 3e-3, -1e-3: relative -1/2
+    with pytest.raises(ValueError, match=r"eigenvalue -0\.5 relative to its largest entry") as err:
+        covariance.check_covariance(m, 2)
+    assert "-0.001" in str(err.value)
+
+
 def test_grouped_errors():
     with pytest.raises(ValueError, match="every angle in a group"):
         covariance.grouped({"g": ["a"]}, {"g": 1.0}, ["a", "b"])

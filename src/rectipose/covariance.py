@@ -239,9 +239,18 @@ def check_covariance(cov: Any, dof: int | None = None, name: str = "cov") -> np.
     arr = np.where(arr == arr.T, arr, 0.5 * arr + 0.5 * arr.T)  # (halving a subnormal loses digits)
     eig = np.linalg.eigvalsh(0.5 * (unit + unit.T))
     if eig[-1] <= 0:
-        raise ValueError(f"Expected {name} with at least one positive variance, got all zero")
+        diag = np.diagonal(arr)
+        neg = int(np.sum(diag < 0))
+        got = f"{neg} negative variance{'s' if neg != 1 else ''} on the diagonal" if neg else "none"
+        raise ValueError(
+            f"Expected {name} with at least one positive variance (a positive eigenvalue), got {got}"
+            f" (largest eigenvalue {eig[-1] * top:.3g})"
+        )
     if eig[0] < -1e-10 * eig[-1]:
-        raise ValueError(f"Expected {name} to be positive semi-definite, got eigenvalue {eig[0]:.3g}")
+        raise ValueError(
+            f"Expected {name} to be positive semi-definite, got eigenvalue {eig[0]:.3g} relative to "
+            f"its largest entry (eigenvalue {eig[0] * top:.3g} of {name} itself)"
+        )
     return arr
 
 
