@@ -340,7 +340,20 @@ def test_bad_paths_are_usage_errors(table, tmp_path):
     )
     out = tmp_path / "out.xlsx"
     assert_usage_error(
-        cli("rectify", table, "-o", out, "-m", "seated-reach"), "Expected an output file ending in .csv", out
+        cli("rectify", table, "-o", out, "-m", "seated-reach"),
+        "Expected an output file ending in .csv, .csv.gz, .parquet, .pq, .mot, .trc (or '-'",
+        out,
+    )
+    assert_usage_error(  # forward writes marker (.trc) files, not .mot
+        cli("forward", table, "-o", out, "-m", "seated-reach"),
+        "Expected an output file ending in .csv, .csv.gz, .parquet, .pq, .trc (or '-'",
+        out,
+    )
+    # argparse's own errors are one line too (no usage block)
+    assert_usage_error(
+        cli("rectify", table, "-o", tmp_path / "o.csv", "-m", "seated-reach", "--tol", "-1"),
+        "rectipose rectify: error: argument --tol: expected a positive number, got '-1'",
+        tmp_path / "o.csv",
     )
     assert_usage_error(
         cli("rectify", tmp_path / "in.txt", "-m", "seated-reach"), "Expected an input file ending in .csv"

@@ -129,20 +129,71 @@ def test_cli_rectify_motion(tmp_path):
     assert set(out.loc[out["motion"] == "M1", "status"]) == {"ok"}
 
 
+def test_nugget_reaches_the_time_kernel(tmp_path):
+    """``nugget`` (API and ``--nugget``) is the time kernel's: equal to rectify_motion with that kernel."""
+    df = reach_motions(n_motions=1, time=True)
+    part = df.sort_values("time")
+    theta = np.deg2rad(part[list(REACH.angle_names)].to_numpy())
+    targets = {0: part[HAND].to_numpy()[0], -1: part[HAND].to_numpy()[-1]}
+    sa = rectipose.covariance.diagonal(np.ones(REACH.dof), degrees=True)
+    cols = [f"{a}_rectified" for a in REACH.angle_names]
+    outs = {}
+    for nugget in (0.0, 0.5):
+        k = time_kernel(part["time"].to_numpy(), 0.3, nugget=nugget)
+        ref = rectipose.rectify_motion(REACH, theta, targets, sa, time_cov=k)
+        out = rectify_motion_frame(df, REACH, time_scale=0.3, nugget=nugget).sort_values("time")
+        np.testing.assert_allclose(out[cols].to_numpy(), np.rad2deg(ref.theta), atol=1e-8)
+        outs[nugget] = out[cols].to_numpy()
+    assert np.abs(outs[0.5] - outs[0.0]).max() > 1e-3  # the nugget changes the spread of the correction
+    src = tmp_path / "in.csv"
+    df.to_csv(src, index=False)
+    run = cli("rectify-motion", src, "-o", tmp_path / "o.csv", "-m", "seated-reach", "--time-scale", "0.3",
+              "--nugget", "0.5")  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    assert run.stderr.startswith("rectipose rectify-motion: 1 motion, 1 solved")  # singular
+    got = pd.read_csv(tmp_path / "o.csv").sort_values("time")[cols].to_numpy()
+    np.testing.assert_allclose(got, outs[0.5], atol=1e-8)
+    with pytest.raises(ValueError, match="nugget"):
+        rectify_motion_frame(df, REACH, time_scale=0.3, nugget=-1.0)
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [
         (["--time-column", "t"], "Missing column 't' (frame or time column)"),
         (["--motion-column", "trial"], "Missing column 'trial' (motion id column)"),
-        (["--kernel", "gauss"], "invalid choice"),
+        (["--kernel", "gauss"], "argument --kernel: invalid choice"),
+        (["--time-scale", "-1"], "argument --time-scale: expected a positive number, got '-1'"),
+        (["--time-scale", "0"], "argument --time-scale: expected a positive number, got '0'"),
+        (["--time-scale", "inf"], "argument --time-scale: expected a positive number, got 'inf'"),
+        (["--nugget", "-0.5"], "argument --nugget: expected a number >= 0, got '-0.5'"),
+        (["--nugget", "nan"], "argument --nugget: expected a number >= 0, got 'nan'"),
+        (["--max-iter", "0"], "argument --max-iter: expected a positive integer"),
+        (["--tol", "x"], "argument --tol: expected a positive number"),
+        (["--method", "fast"], "argument --method: invalid choice"),
+        (["--bogus"], "unrecognized arguments: --bogus"),
     ],
 )
 def test_cli_usage_errors(tmp_path, args, message):
+    """Every usage error: exit 2, ONE line on stderr (no argparse usage block), nothing written."""
     src, dst = tmp_path / "in.csv", tmp_path / "out.csv"
     reach_motions(n_motions=1).to_csv(src, index=False)
     run = cli("rectify-motion", src, "-o", dst, "--model", "seated-reach", "--time-scale", "3", *args)
     assert run.returncode == 2, run.stderr
     assert message in run.stderr and "Traceback" not in run.stderr
+    assert len(run.stderr.strip().splitlines()) == 1, run.stderr
     assert not os.path.exists(dst)
     run = cli("rectify-motion", src, "-o", dst, "--model", "seated-reach")
     assert run.returncode == 2 and "--time-scale" in run.stderr
+    assert len(run.stderr.strip().splitlines()) == 1, run.stderr
+
+
+def test_cli_output_suffix_error_lists_every_suffix_rectify_motion_writes(tmp_path):
+    src = tmp_path / "in.csv"
+    reach_motions(n_motions=1).to_csv(src, index=False)
+    run = cli("rectify-motion", src, "-o", tmp_path / "out.xyz", "-m", "seated-reach", "--time-scale", "3")
+    assert run.returncode == 2, run.stderr
+    assert len(run.stderr.strip().splitlines()) == 1, run.stderr
+    for suffix in (".csv", ".parquet", ".mot", ".trc", ".bvh"):
+        assert suffix in run.stderr, suffix
+    assert not os.path.exists(tmp_path / "out.xyz")

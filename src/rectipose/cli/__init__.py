@@ -167,17 +167,29 @@ def _os_error_message(exc: OSError) -> str:
     return f"{reason}: {exc.filename!r}" if exc.filename else reason
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line on stderr (exit 2), as every other usage error.
+
+    argparse prints its whole usage block before the message; here the message
+    points at ``-h`` instead, for every option of every subcommand.
+    """
+
+    def error(self, message: str):  # noqa: D102 - argparse's hook
+        message = " ".join(str(message).split())
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} -h)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The top-level argument parser with every subcommand registered."""
     from .. import __version__
 
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="rectipose",
         description="Rectify postures predicted as joint angles so that they meet their task "
         "constraints (Faraway, Zhang & Chaffin 1999).",
     )
     parser.add_argument("--version", action="version", version=f"rectipose {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
     for name in COMMANDS:
         importlib.import_module(f".{name}", __name__).register(sub)
     return parser

@@ -8,6 +8,7 @@ row per posture. Column conventions are documented in each command's
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 from . import EXIT_FAILED_ROWS, EXIT_OK, UsageError, add_stature_option, load_model_option
@@ -99,9 +100,31 @@ def _positive_float(text: str) -> float:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
-    if not value > 0:
+    if not (value > 0 and math.isfinite(value)):
         raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
     return value
+
+
+def _nonnegative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
+    if not (value >= 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}")
+    return value
+
+
+def _check_output_suffix(output: str, extra: tuple[str, ...]) -> None:
+    """Before any work: ``-o`` names a table or one of the ``extra`` suffixes this command also writes."""
+    from ..tables.chunks import _EXTENSIONS, STDIO
+
+    if output == STDIO or output.lower().endswith(tuple(_EXTENSIONS) + extra):
+        return
+    raise UsageError(
+        f"Expected an output file ending in {', '.join((*_EXTENSIONS, *extra))} "
+        f"(or '-' for CSV on stdout), got {output!r}"
+    )
 
 
 #: ``--lengths`` help per command: rectify and forward use the model's lengths by default, fit fits them.
@@ -270,6 +293,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="time kernel (default squared_exponential)",
     )
     p.add_argument(
+        "--nugget",
+        type=_nonnegative_float,
+        default=0.0,
+        metavar="X",
+        help="added to the time kernel's diagonal (independent per-frame noise, >= 0; default 0); "
+        "a small nugget such as 1e-6 keeps the prior well conditioned when many frames are constrained",
+    )
+    p.add_argument(
         "--motion-column", default="motion", metavar="NAME", help="motion id column (default motion)"
     )
     p.add_argument(
@@ -377,6 +408,7 @@ def run_rectify(args: argparse.Namespace) -> int:
     """Run ``rectipose rectify``."""
     from ..tables import prior
 
+    _check_output_suffix(args.output, MOTION_SUFFIXES)
     linkage = _model(args)
     degrees = not args.radians
     cov = prior.read_covariance(args.cov, linkage, degrees=degrees) if args.cov else None
@@ -423,6 +455,7 @@ def run_rectify_motion(args: argparse.Namespace) -> int:
     from ..tables import prior
     from ..tables.motion import rectify_motion_file
 
+    _check_output_suffix(args.output, (*MOTION_SUFFIXES, ".bvh"))
     bvh_in, bvh_out, opensim_out = _is_bvh(args.input), _is_bvh(args.output), is_motion_output(args.output)
     if bvh_in and args.model is not None:
         raise UsageError("--model: not with a .bvh INPUT (the file's skeleton is the model)")
@@ -444,7 +477,7 @@ def run_rectify_motion(args: argparse.Namespace) -> int:
     options = dict(
         sd=args.sd, lengths=args.lengths, degrees=degrees, method=args.method, max_iter=args.max_iter,
         tol=args.tol, limits=args.limits, replace=args.replace, time_scale=args.time_scale,
-        kernel=args.kernel, motion=args.motion_column, time=args.time_column,
+        kernel=args.kernel, nugget=args.nugget, motion=args.motion_column, time=args.time_column,
     )  # fmt: skip
     if not (bvh_in or bvh_out or opensim_out):
         linkage = _model(args)
@@ -543,6 +576,7 @@ def run_forward(args: argparse.Namespace) -> int:
     """Run ``rectipose forward``."""
     from ..tables.files import forward_file
 
+    _check_output_suffix(args.output, (".trc",))
     linkage = _model(args)
 
     def table(path: str):

@@ -56,7 +56,7 @@ class MotionReport(TableReport):
 
     def summary(self) -> str:
         """One line: motions, solved, failed by reason, worst residual."""
-        text = f"{self.rows} motions, {self.solved} solved"
+        text = f"{self.rows} motion{'' if self.rows == 1 else 's'}, {self.solved} solved"
         if self.failed:
             reasons = ", ".join(f"{k}: {v}" for k, v in sorted(self.statuses.items()) if k != OK)
             text += f", {self.failed} failed ({reasons})"
@@ -78,6 +78,8 @@ class MotionPlan(_Plan):
         Length scale of the time kernel, in the unit of the frame/time column.
     kernel : str
         One of :data:`rectipose.covariance.TIME_KERNELS`.
+    nugget : float, default 0
+        Added to the kernel's diagonal (``>= 0``), see :func:`rectipose.covariance.time_kernel`.
     motion : str
         Name of the motion id column.
     time : str, optional
@@ -94,6 +96,7 @@ class MotionPlan(_Plan):
         *,
         time_scale: float,
         kernel: str = "squared_exponential",
+        nugget: float = 0.0,
         motion: str = "motion",
         time: str | None = None,
         lengths: Any = None,
@@ -113,6 +116,7 @@ class MotionPlan(_Plan):
         columns = [str(c) for c in columns]
         self.time_scale = check_real(time_scale, "time_scale", low=0.0, strict_low=True)
         self.kernel = check_name(kernel, TIME_KERNELS, "kernel")
+        self.nugget = check_real(nugget, "nugget", low=0.0)
         if time is None:
             time = "time" if "time" in columns else "frame"
         C.require_columns(columns, [motion], "motion id column")
@@ -232,7 +236,7 @@ class MotionPlan(_Plan):
                         spec[point] = {axs[i]: vals[:, i] for i in on}
                 if spec:
                     targets[f] = spec
-            kern = time_kernel(np.asarray(t), self.time_scale, kind=self.kernel)
+            kern = time_kernel(np.asarray(t), self.time_scale, kind=self.kernel, nugget=self.nugget)
             res = rectify_motion(
                 L, th, targets, self.cov, time_cov=kern, lengths=lens[orders[:, 0]], method=self.method,
                 max_iter=self.max_iter, tol=self.tol, **options,
@@ -282,6 +286,7 @@ def rectify_motion_frame(
     *,
     time_scale: float,
     kernel: str = "squared_exponential",
+    nugget: float = 0.0,
     motion: str = "motion",
     time: str | None = None,
     sd: Any = None,
@@ -295,7 +300,7 @@ def rectify_motion_frame(
 ) -> pd.DataFrame:
     """Rectify every motion of a long table (one row per frame) with a time-kernel prior.
 
-    The prior of a motion is ``time_kernel(times, time_scale, kind=kernel) (x) Sigma``
+    The prior of a motion is ``time_kernel(times, time_scale, kind=kernel, nugget=nugget) (x) Sigma``
     with ``Sigma`` the per-frame covariance (``cov`` in radians squared, or ``sd`` in
     the table's angle unit, as for :func:`rectipose.tables.rectify_frame`); see
     :func:`rectipose.rectify_motion` and :mod:`rectipose.tables.motion` for the columns.
@@ -308,6 +313,9 @@ def rectify_motion_frame(
     time_scale : float
         Length scale of the kernel in the unit of the frame/time column.
     kernel : {"squared_exponential", "matern52", "matern32"}
+    nugget : float, default 0
+        Added to the kernel's diagonal (``>= 0``; independent per-frame noise): a small
+        nugget (e.g. 1e-6) keeps the prior well conditioned when many frames are constrained.
     motion : str, default "motion"
         Motion id column.
     time : str, optional
@@ -341,6 +349,7 @@ def rectify_motion_frame(
         cov,
         time_scale=time_scale,
         kernel=kernel,
+        nugget=nugget,
         motion=motion,
         time=time,
         lengths=prior.parse_lengths(linkage, lengths),
