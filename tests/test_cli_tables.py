@@ -204,6 +204,24 @@ def test_bad_model_file_is_a_usage_error(tmp_path, table, bad):
     assert_usage_error(cli("rectify", table, "-o", out, "--model", tmp_path / "bad.toml"), "bad.toml", out)
 
 
+def test_model_file_with_unknown_suffix_says_it_was_read_as_toml(tmp_path, table):
+    """`--model m.yaml` (not TOML): the one-line error says why TOML, and lists the known suffixes."""
+    model = tmp_path / "m.yaml"
+    model.write_text("name: arm\nsegments:\n  - upper_arm\n")
+    out = tmp_path / "out.csv"
+    run = cli("rectify", table, "-o", out, "--model", model)
+    assert_usage_error(run, "Invalid TOML in model file", out)
+    assert "no known suffix, so it was read as TOML; known suffixes: .toml .urdf .xml .mjcf .bvh" in run.stderr
+    # a valid TOML model under another suffix still loads (backward compatibility)
+    good = tmp_path / "arm.model"
+    good.write_text('[[segment]]\nname = "a"\npoint = "b"\nlength = 300\n')
+    assert cli("models", good).returncode == 0
+    # a .toml file that does not parse: no suffix note (it was read as TOML because it says so)
+    (tmp_path / "bad.toml").write_text("name: arm\n")
+    run = cli("models", tmp_path / "bad.toml")
+    assert run.returncode == 2 and "Invalid TOML" in run.stderr and "known suffix" not in run.stderr
+
+
 def test_non_numeric_cell_is_named_and_good_rows_still_written(tmp_path):
     """A non-numeric cell: one error line naming value, column and row; its row flagged; exit 1."""
     text = reach_table(4).to_csv(index=False).splitlines()

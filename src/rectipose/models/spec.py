@@ -105,7 +105,13 @@ def load_model(spec: str | Path | Linkage, **kwargs: Any) -> Linkage:
             raise ValueError(f"Model file {text!r} not found")
         if path.suffix.lower() in MODEL_SUFFIXES:
             return Linkage.from_file(path)
-        return Linkage.from_toml(path)  # another suffix: a TOML model, as before
+        try:
+            return Linkage.from_toml(path)  # another suffix: a TOML model, as before
+        except ValueError as exc:
+            raise ValueError(
+                f"{exc} (model file {text!r} has no known suffix, so it was read as TOML; "
+                f"known suffixes: {' '.join(MODEL_SUFFIXES)})"
+            ) from None
     close = difflib.get_close_matches(text, list(BUILTIN) + ["planar"], n=1)
     hint = f"; did you mean {close[0]!r}?" if close else ""
     raise ValueError(f"Unknown model {spec!r}: {_valid_forms()}{hint}")
