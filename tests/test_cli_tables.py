@@ -211,7 +211,8 @@ def test_model_file_with_unknown_suffix_says_it_was_read_as_toml(tmp_path, table
     out = tmp_path / "out.csv"
     run = cli("rectify", table, "-o", out, "--model", model)
     assert_usage_error(run, "Invalid TOML in model file", out)
-    assert "no known suffix, so it was read as TOML; known suffixes: .toml .urdf .xml .mjcf .bvh" in run.stderr
+    note = "no known suffix, so it was read as TOML; known suffixes: .toml .urdf .xml .mjcf .bvh"
+    assert note in run.stderr
     # a valid TOML model under another suffix still loads (backward compatibility)
     good = tmp_path / "arm.model"
     good.write_text('[[segment]]\nname = "a"\npoint = "b"\nlength = 300\n')
