@@ -13,15 +13,21 @@ Measured, with the public API only (a warm-up call first; medians of repeats):
 - ``rectify_motion`` paper / exact: the structured solver (the reduced problem on the
   constrained frames, then the propagation to every frame); ``_with_points`` adds the
   forward kinematics of every frame (``result.points``, computed on first access);
-- a dense solve of the stacked problem: the same posture solvers on the stacked
-  ``n_frames * dof`` vector with the full covariance (``rectify_function`` with the stacked
-  forward kinematics and their analytic Jacobian); the largest difference of the angles
+- the dense reference, ``dense_numpy_paper``: the paper's iteration written out in plain
+  NumPy on the stacked ``n_frames * dof`` vector with the full covariance
+  ``Sigma = K (x) Sigma_angles`` (``x <- p + Sigma J^T (J Sigma J^T)^-1 (t - f(x) + J (x - p))``,
+  the stacked forward kinematics and their analytic Jacobian; no validation, no batching
+  machinery: what a user would write), one motion at a time until the step is below 1e-12;
+- ``dense_rectify_function_paper`` / ``_exact``: the package's generic solver
+  (``rectify_function``) on the same stacked problem (slower than the plain loop: it
+  validates and factors the full covariance, and its exact method solves a KKT system of
+  ``n_frames * dof`` unknowns). For every dense row the largest difference of the angles
   (radians) from the structured solver, and of all coordinates relative to the largest
   correction, are reported;
 - frame-by-frame ``rectify`` of the constrained frames only (the others left as predicted:
   not the same answer, the speed of the per-posture problem itself).
 
-The dense solves are slow (that is the point): on 2 shared cores the seated reach's dense
+The ``rectify_function`` dense solves are slow: on 2 shared cores the seated reach's dense
 exact solve takes about 7 s per motion and the whole body's dense paper iteration about
 3 minutes for one motion (a 4,300 x 4,300 covariance); the whole body's dense exact solve
 (a KKT system of 4,300 unknowns per motion and iteration) runs only with
@@ -133,6 +139,28 @@ def stacked(link, frames: list[int], points: list[str]):
     return fun, jac
 
 
+def dense_numpy_paper(fun, jac, full: np.ndarray, x0: np.ndarray, tgt: np.ndarray, max_iter: int = 100):
+    """The paper's iteration on the stacked problem in plain NumPy, one motion at a time.
+
+    ``x0 (n, N)`` predictions (the prior means), ``tgt (n, m)`` stacked targets; returns the
+    solutions ``(n, N)`` and whether each converged (step below 1e-12).
+    """
+    out, done = np.empty_like(x0), np.zeros(len(x0), dtype=bool)
+    for i, (p, t) in enumerate(zip(x0, tgt)):
+        x = p.copy()
+        for _ in range(max_iter):
+            J, f = jac(x[None])[0], fun(x[None])[0]
+            SJ = full @ J.T
+            x_new = p + SJ @ np.linalg.solve(J @ SJ, t - f + J @ (x - p))
+            step = np.abs(x_new - x).max()
+            x = x_new
+            if step < 1e-12:
+                done[i] = True
+                break
+        out[i] = x
+    return out, done
+
+
 def bench_case(name, case, frames, n_struct, n_dense, dense_exact, repeats):
     link, pred, targets, sa, k = motions(case, n_struct, frames)
     out: dict = {"model": name, "frames": frames, "n_frames": N_FRAMES, "dof": link.dof}
@@ -172,16 +200,31 @@ def bench_case(name, case, frames, n_struct, n_dense, dense_exact, repeats):
     tgt = np.concatenate(
         [np.concatenate([targets[f][p][:n_dense] for p in targets[f]], axis=1) for f in frames], axis=1
     )
+
+    def compare(theta, method):
+        delta = theta.reshape(n_dense, N_FRAMES, -1) - res[method].theta[:n_dense]
+        size = np.abs(res[method].theta[:n_dense] - pred[:n_dense])
+        angles = ~link.is_slide
+        diff = float(np.max(np.abs(delta[..., angles])))
+        return diff, float(np.max(np.abs(delta)) / np.max(size))
+
+    # the dense reference: the paper's iteration in plain NumPy (median of repeats)
+    t, (x, done) = timed(lambda: dense_numpy_paper(fun, jac, full, x0, tgt), repeats)
+    diff, rel = compare(x, "paper")
+    out["dense_numpy_paper"] = {
+        "motions": n_dense,
+        "seconds": t,
+        "motions_per_s": n_dense / t,
+        "solved": int(done.sum()),
+        "max_abs_diff_from_structured": diff,
+        "max_diff_relative_to_correction": rel,
+    }
     for method in ("paper", "exact") if dense_exact else ("paper",):
         t0 = time.perf_counter()
         r = rectipose.rectify_function(fun, x0, tgt, full, jac=jac, method=method)
         t = time.perf_counter() - t0
-        delta = r.theta.reshape(n_dense, N_FRAMES, -1) - res[method].theta[:n_dense]
-        size = np.abs(res[method].theta[:n_dense] - pred[:n_dense])
-        angles = ~link.is_slide
-        diff = float(np.max(np.abs(delta[..., angles])))
-        rel = float(np.max(np.abs(delta)) / np.max(size))
-        out[f"dense_{method}"] = {
+        diff, rel = compare(r.theta, method)
+        out[f"dense_rectify_function_{method}"] = {
             "motions": n_dense,
             "seconds": t,
             "motions_per_s": n_dense / t,
@@ -219,7 +262,7 @@ def main() -> None:
                         else ""
                     )
                     print(
-                        f"  {key:28s} {val['motions_per_s']:12.3g} motions/s, "
+                        f"  {key:32s} {val['motions_per_s']:12.3g} motions/s, "
                         f"{val['seconds'] / val['motions']:9.3g} s/motion "
                         f"({val['motions']} motions, {val['solved']} solved{extra})"
                     )
