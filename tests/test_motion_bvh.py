@@ -172,7 +172,7 @@ def test_cli_bvh_round_trip_equals_python(walk, tmp_path):
     table = targets_table([0, last], foot, hand)
     run, dst = _run_bvh(walk, tmp_path, table, "--time-scale", 3, "--method", "exact")
     assert run.returncode == 0, run.stderr
-    assert "1 motions, 1 solved" in run.stderr
+    assert "1 motion, 1 solved" in run.stderr
     # the same problem in Python: the kernel on frame numbers, SD 1 degree (1 cm for slides)
     linkage, theta, frame_time = read_bvh(path)
     cov = diagonal(np.ones(linkage.dof), degrees=True, is_slide=linkage.is_slide)
