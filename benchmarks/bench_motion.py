@@ -13,11 +13,15 @@ Measured, with the public API only (a warm-up call first; medians of repeats):
 - ``rectify_motion`` paper / exact: the structured solver (the reduced problem on the
   constrained frames, then the propagation to every frame); ``_with_points`` adds the
   forward kinematics of every frame (``result.points``, computed on first access);
-- the dense reference, ``dense_numpy_paper``: the paper's iteration written out in plain
-  NumPy on the stacked ``n_frames * dof`` vector with the full covariance
-  ``Sigma = K (x) Sigma_angles`` (``x <- p + Sigma J^T (J Sigma J^T)^-1 (t - f(x) + J (x - p))``,
-  the stacked forward kinematics and their analytic Jacobian; no validation, no batching
-  machinery: what a user would write), one motion at a time until the step is below 1e-12;
+- the dense reference, ``dense_numpy_paper`` / ``_exact``: plain NumPy on the stacked
+  ``n_frames * dof`` vector with the full covariance ``Sigma = K (x) Sigma_angles``, the
+  stacked forward kinematics and their analytic Jacobian (no validation, no batching
+  machinery: what a user would write), one motion at a time until the step is below 1e-12
+  rad. Paper: the published iteration ``x <- x + Sigma J^T (J Sigma J^T)^-1 (t - f(x))``
+  from ``x = p``. Exact: the Lagrange-Newton iteration anchored at the prediction,
+  ``x <- p + Sigma J^T (J Sigma J^T)^-1 (t - f(x) + J (x - p))``, whose fixed point meets
+  the target with ``x - p`` in the range of ``Sigma J^T``: the first-order conditions of
+  the constrained minimiser (the exact method's answer where it converges);
 - ``dense_rectify_function_paper`` / ``_exact``: the package's generic solver
   (``rectify_function``) on the same stacked problem (slower than the plain loop: it
   validates and factors the full covariance, and its exact method solves a KKT system of
@@ -139,11 +143,13 @@ def stacked(link, frames: list[int], points: list[str]):
     return fun, jac
 
 
-def dense_numpy_paper(fun, jac, full: np.ndarray, x0: np.ndarray, tgt: np.ndarray, max_iter: int = 100):
-    """The paper's iteration on the stacked problem in plain NumPy, one motion at a time.
+def dense_numpy(
+    fun, jac, full: np.ndarray, x0: np.ndarray, tgt: np.ndarray, method: str, max_iter: int = 100
+):
+    """The paper's iteration (or the anchored exact one) on the stacked problem in plain NumPy.
 
-    ``x0 (n, N)`` predictions (the prior means), ``tgt (n, m)`` stacked targets; returns the
-    solutions ``(n, N)`` and whether each converged (step below 1e-12).
+    ``x0 (n, N)`` predictions (the prior means), ``tgt (n, m)`` stacked targets; one motion
+    at a time; returns the solutions ``(n, N)`` and whether each converged (step below 1e-12).
     """
     out, done = np.empty_like(x0), np.zeros(len(x0), dtype=bool)
     for i, (p, t) in enumerate(zip(x0, tgt)):
@@ -151,7 +157,10 @@ def dense_numpy_paper(fun, jac, full: np.ndarray, x0: np.ndarray, tgt: np.ndarra
         for _ in range(max_iter):
             J, f = jac(x[None])[0], fun(x[None])[0]
             SJ = full @ J.T
-            x_new = p + SJ @ np.linalg.solve(J @ SJ, t - f + J @ (x - p))
+            if method == "paper":
+                x_new = x + SJ @ np.linalg.solve(J @ SJ, t - f)
+            else:
+                x_new = p + SJ @ np.linalg.solve(J @ SJ, t - f + J @ (x - p))
             step = np.abs(x_new - x).max()
             x = x_new
             if step < 1e-12:
@@ -208,17 +217,18 @@ def bench_case(name, case, frames, n_struct, n_dense, dense_exact, repeats):
         diff = float(np.max(np.abs(delta[..., angles])))
         return diff, float(np.max(np.abs(delta)) / np.max(size))
 
-    # the dense reference: the paper's iteration in plain NumPy (median of repeats)
-    t, (x, done) = timed(lambda: dense_numpy_paper(fun, jac, full, x0, tgt), repeats)
-    diff, rel = compare(x, "paper")
-    out["dense_numpy_paper"] = {
-        "motions": n_dense,
-        "seconds": t,
-        "motions_per_s": n_dense / t,
-        "solved": int(done.sum()),
-        "max_abs_diff_from_structured": diff,
-        "max_diff_relative_to_correction": rel,
-    }
+    # the dense reference: plain NumPy (median of repeats)
+    for method in ("paper", "exact"):
+        t, (x, done) = timed(lambda m=method: dense_numpy(fun, jac, full, x0, tgt, m), repeats)
+        diff, rel = compare(x, method)
+        out[f"dense_numpy_{method}"] = {
+            "motions": n_dense,
+            "seconds": t,
+            "motions_per_s": n_dense / t,
+            "solved": int(done.sum()),
+            "max_abs_diff_from_structured": diff,
+            "max_diff_relative_to_correction": rel,
+        }
     for method in ("paper", "exact") if dense_exact else ("paper",):
         t0 = time.perf_counter()
         r = rectipose.rectify_function(fun, x0, tgt, full, jac=jac, method=method)
