@@ -293,3 +293,28 @@ def test_readme_attribute_paths_work_after_plain_import():
     code = "import rectipose; rectipose.experiment.reproduce; rectipose.experiment.ISB_BIAS_SIGNS"
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
     assert "experiment" in dir(rectipose)
+
+
+def test_cli_warnings_are_one_line_naming_the_command(monkeypatch, capsys):
+    """A warning raised under a command prints as one line, not Python's file:line: source form."""
+    import argparse
+    import warnings
+
+    from rectipose import cli
+
+    def noisy(args):
+        warnings.warn("the prior is singular\n   add a nugget", RuntimeWarning, stacklevel=1)
+        return 0
+
+    class Parser:
+        def parse_args(self, argv):
+            return argparse.Namespace(func=noisy, command="rectify-motion")
+
+    monkeypatch.setattr(cli, "build_parser", lambda: Parser())
+    assert cli.main([]) == 0
+    expected = "rectipose rectify-motion: warning: the prior is singular add a nugget\n"
+    assert capsys.readouterr().err == expected
+    with warnings.catch_warnings(record=True) as seen:  # the handler is restored after the command
+        warnings.simplefilter("always")
+        warnings.warn("outside", UserWarning, stacklevel=1)
+    assert [str(w.message) for w in seen] == ["outside"]

@@ -15,7 +15,9 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import warnings
 from collections.abc import Sequence
+from typing import Any
 
 #: Subcommand modules, in the order they are listed by ``rectipose --help``.
 COMMANDS = ("reproduce", "demo", "tables", "simulate", "study")
@@ -195,6 +197,16 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line_warning(command: str) -> Any:
+    """A ``warnings.showwarning`` that prints ``rectipose COMMAND: warning: MESSAGE`` on one line."""
+
+    def show(message: Any, category: Any, filename: Any, lineno: Any, file: Any = None, line: Any = None):
+        text = " ".join(str(message).split())
+        print(f"rectipose {command}: warning: {text}", file=sys.stderr if file is None else file)
+
+    return show
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     parser = build_parser()
@@ -208,7 +220,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     previous = _install_signal_handlers(fired)
     try:
         try:
-            return int(args.func(args) or 0)
+            with warnings.catch_warnings():
+                warnings.showwarning = _one_line_warning(args.command)
+                return int(args.func(args) or 0)
         except Exception:
             if fired:  # the signal came first, whatever it became on its way out
                 raise (KeyboardInterrupt if fired[0] == signal.SIGINT else Terminated(fired[0])) from None
