@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _bvh import bvh_text
 from scipy.spatial.transform import Rotation
 
 import rectipose
@@ -28,26 +29,7 @@ SKELETON = [
 
 
 def _text(frames, frame_time=1 / 30):
-    out = ["HIERARCHY"]
-
-    def emit(name, depth):
-        _, parent, offset, channels = next(j for j in SKELETON if j[0] == name)
-        pad = "\t" * depth
-        out.append(
-            pad + ("End Site" if channels is None else ("ROOT " if parent is None else "JOINT ") + name)
-        )
-        out.append(pad + "{")
-        out.append(pad + "\tOFFSET " + " ".join(f"{v:.6f}" for v in offset))
-        if channels is not None:
-            out.append(pad + f"\tCHANNELS {len(channels.split())} {channels}")
-        for child in (j[0] for j in SKELETON if j[1] == name):
-            emit(child, depth + 1)
-        out.append(pad + "}")
-
-    emit("Hips", 0)
-    out += ["MOTION", f"Frames: {len(frames)}", f"Frame Time: {frame_time:.6f}"]
-    out += [" ".join(repr(float(v)) for v in row) for row in frames]
-    return "\n".join(out) + "\n"
+    return bvh_text(SKELETON, frames, frame_time)
 
 
 def _width():
