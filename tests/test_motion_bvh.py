@@ -17,8 +17,7 @@ import types
 import numpy as np
 import pandas as pd
 import pytest
-from _bvh import bvh_text
-from scipy.spatial.transform import Rotation
+from _bvh import bvh_text, scipy_positions
 
 import rectipose
 from rectipose.cli import main
@@ -50,25 +49,7 @@ def _text(frames, frame_time=FRAME_TIME):
 
 
 def positions(row):
-    """Each joint's and end site's position from one BVH frame (degrees), scipy rotations composed."""
-    pos, rot, k = {}, {}, 0
-    for name, parent, offset, channels in SKELETON:
-        p0 = np.zeros(3) if parent is None else pos[parent]
-        r0 = np.eye(3) if parent is None else rot[parent]
-        local, r = np.array(offset), np.eye(3)
-        if channels:
-            chans = channels.split()
-            values = row[k : k + len(chans)]
-            k += len(chans)
-            for ch, v in zip(chans, values):
-                if ch.endswith("position"):
-                    local = local + v * np.eye(3)["XYZ".index(ch[0])]
-            order = "".join(ch[0] for ch in chans if ch.endswith("rotation"))
-            angles = [v for ch, v in zip(chans, values) if ch.endswith("rotation")]
-            r = Rotation.from_euler(order, angles, degrees=True).as_matrix()  # intrinsic, in order
-        pos[name] = p0 + r0 @ local
-        rot[name] = r0 @ r
-    return pos
+    return scipy_positions(SKELETON, row)
 
 
 def frames_in_file(path):
