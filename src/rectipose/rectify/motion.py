@@ -60,7 +60,7 @@ from ..covariance import check_covariance, factor
 from ..kinematics import chain, point_jacobians_of
 from ..linkage import Linkage
 from .problem import Problem, linkage_problem, unit_covariance
-from .result import INFEASIBLE, INVALID_LENGTH, MISSING, OK, OUT_OF_REACH, SINGULAR
+from .result import INFEASIBLE, INVALID_LENGTH, MISSING, OK, OUT_OF_REACH, SINGULAR, status_counts
 
 #: Slack on the limits when checking propagated frames, radians.
 LIMIT_SLACK = 1e-9
@@ -398,8 +398,7 @@ class MotionRectification:
 
     def summary(self) -> dict[str, int]:
         """Count of motions per status."""
-        values, counts = np.unique(np.asarray(self.status).ravel(), return_counts=True)
-        return {str(v): int(c) for v, c in zip(values, counts)}
+        return status_counts(self.status)
 
     def _rows(self) -> tuple[np.ndarray, np.ndarray]:
         """Linearised constraint rows ``A_S`` at the rectified motions and ``Sigma_{:,S} A_S^T``.

@@ -27,6 +27,12 @@ INVALID_LENGTH = "invalid length"
 STATUSES = (OK, MISSING, OUT_OF_REACH, SINGULAR, NOT_CONVERGED, INFEASIBLE, INVALID_LENGTH)
 
 
+def status_counts(status: Any) -> dict[str, int]:
+    """How many entries of a status array have each status (``Rectification.summary``)."""
+    values, counts = np.unique(np.asarray(status).ravel(), return_counts=True)
+    return {str(v): int(c) for v, c in zip(values, counts)}
+
+
 @dataclass(frozen=True)
 class Rectification:
     """Rectified postures and their diagnostics; every array keeps the batch shape.
@@ -219,8 +225,7 @@ class Rectification:
 
     def summary(self) -> dict[str, int]:
         """Count of postures per status."""
-        values, counts = np.unique(np.asarray(self.status).ravel(), return_counts=True)
-        return {str(v): int(c) for v, c in zip(values, counts)}
+        return status_counts(self.status)
 
 
 def outside(theta: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
