@@ -1445,8 +1445,13 @@ def _hessian(n, dof, dim, point_idx, rows, slide, moves, W, J3, LAM, L3, AX, H):
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
-def _lagrangian_hessian(n, dof, rank, H, used, l_row, l_col, l_val, l_diag, T, HZ):
-    """``HZ = I + L^T H L`` (full ``rank x rank``); ``l_diag``: one nonzero per column of ``L``."""
+def _lagrangian_hessian(n, dof, rank, H, coupled, l_row, l_col, l_val, l_diag, T, HZ):
+    """``HZ = I + L^T H L`` (full ``rank x rank``); ``l_diag``: one nonzero per column of ``L``.
+
+    ``coupled[k, l]`` is 0 where no constrained point is moved by both coordinates
+    ``k`` and ``l`` (``H[k, l]`` is zero: e.g. two different limbs); ``coupled[k, k]``
+    is 0 for a coordinate that moves none.
+    """
     B = BLOCK
     if l_diag:
         # column s of L is l_val[s] at row l_row[s]
@@ -1476,9 +1481,11 @@ def _lagrangian_hessian(n, dof, rank, H, used, l_row, l_col, l_val, l_diag, T, H
             o = (k * rank + s) * B
             for b in range(n):
                 T[o + b] = 0.0
-        if used[k] == 0:
+        if coupled[k, k] == 0:
             continue
         for e in range(l_row.shape[0]):
+            if coupled[k, l_row[e]] == 0:
+                continue  # a zero entry of H
             v = l_val[e]
             o = (k * rank + l_col[e]) * B
             h = (k * dof + l_row[e]) * B
@@ -1494,7 +1501,7 @@ def _lagrangian_hessian(n, dof, rank, H, used, l_row, l_col, l_val, l_diag, T, H
         v = l_val[e]
         r = l_col[e]
         k = l_row[e]
-        if used[k] == 0:
+        if coupled[k, k] == 0:
             continue  # a zero row of T
         for s in range(r + 1):
             o = (r * rank + s) * B
@@ -1580,28 +1587,40 @@ def _null_basis(n, m, rank, G, A, V, HB, Q2):
 def _reduced(n, m, rank, nn, HZ, V, HB, M, P, RR, ACC):
     """``RR = (Q^T HZ Q)[m:, m:]`` (lower triangle), the reduced Hessian in the basis of :func:`_null_basis`.
 
-    Applies the reflectors to both sides of ``HZ`` (copied into ``M``, ``rank x rank``;
-    ``P``: ``rank`` rows of scratch): ``H M H = M - v w^T - w v^T`` with
-    ``p = beta M v`` and ``w = p - (beta / 2) (v^T p) v``. Reflector ``j`` acts on
+    Applies the reflectors to both sides of ``HZ`` (its lower triangle copied into
+    ``M``, ``rank x rank``; ``P``: ``rank`` rows of scratch): ``H M H = M - v w^T - w v^T``
+    with ``p = beta M v`` and ``w = p - (beta / 2) (v^T p) v``. Reflector ``j`` acts on
     indices ``j..rank-1`` only, and later ones never touch index ``j`` again, so
-    only the trailing block ``M[j:, j:]`` is kept up to date (about ``3 (rank - j)^2``
-    multiply-adds per reflector, instead of forming the basis and two products).
+    only the trailing block ``M[j:, j:]`` is kept up to date, and of it only the
+    lower triangle (``M`` stays symmetric): each entry below the diagonal is read
+    once for both products of ``M v`` it enters, about ``(rank - j)^2`` multiply-adds
+    per reflector in all.
     """
     B = BLOCK
-    for i in range(rank * rank):
-        o = i * B
-        for b in range(n):
-            M[o + b] = HZ[o + b]
+    for i in range(rank):
+        for k in range(i + 1):
+            o = (i * rank + k) * B
+            for b in range(n):
+                M[o + b] = HZ[o + b]
     for j in range(m):
         for i in range(j, rank):
             o = i * B
             for b in range(n):
                 P[o + b] = 0.0
-            for k in range(j, rank):
+        for i in range(j, rank):
+            pi = i * B
+            vi = (j * rank + i) * B
+            for k in range(j, i):
                 h = (i * rank + k) * B
-                v = (j * rank + k) * B
+                vk = (j * rank + k) * B
+                pk = k * B
                 for b in range(n):
-                    P[o + b] += M[h + b] * V[v + b]
+                    mik = M[h + b]
+                    P[pi + b] += mik * V[vk + b]
+                    P[pk + b] += mik * V[vi + b]
+            h = (i * rank + i) * B
+            for b in range(n):
+                P[pi + b] += M[h + b] * V[vi + b]
         for b in range(n):
             ACC[b] = 0.0
         for i in range(j, rank):
@@ -1619,7 +1638,7 @@ def _reduced(n, m, rank, nn, HZ, V, HB, M, P, RR, ACC):
         for i in range(j, rank):
             vi = (j * rank + i) * B
             wi = i * B
-            for k in range(j, rank):
+            for k in range(j, i + 1):
                 h = (i * rank + k) * B
                 vk = (j * rank + k) * B
                 wk = k * B
@@ -1935,7 +1954,11 @@ def _null_space_step(
         _fill_rows(na, 1, OKH, 1.0)
         _fill_rows(na, 1, OKL, 1.0)
         _cholesky(na, nn, RR, RL, OKH, SH, ACC)
-        _cholesky(na, nn, RR, RL, OKL, SL, ACC)
+        flat = 0  # active slots whose reduced Hessian fails the higher margin
+        for b in range(na):
+            flat += 1 if (ST[b] == ACTIVE) & ~(OKH[b] > 0.5) else 0
+        if flat > 0:  # the lower margin only decides for those (too close to call: HARD)
+            _cholesky(na, nn, RR, RL, OKL, SL, ACC)
         for b in range(na):
             act = ST[b] == ACTIVE
             convex = OKH[b] > 0.5
@@ -2353,10 +2376,14 @@ def exact_rows(
     assert o + m * B <= ws2.shape[0]
     ROW = np.zeros(B, dtype=np.int64)
     ACC = np.empty(B)
-    USED = np.zeros(dof, dtype=np.int64)  # coordinates that move some constrained point
+    # COUPLED[k, l] 1 where some constrained point is moved by coordinates k and l both
+    COUPLED = np.zeros((dof, dof), dtype=np.int64)
     for q in range(nq):
+        j = point_idx[q]
         for k in range(dof):
-            USED[k] = 1 if moves[point_idx[q], k] != 0 else USED[k]
+            if moves[j, k] != 0:
+                for ll in range(dof):
+                    COUPLED[k, ll] = 1 if moves[j, ll] != 0 else COUPLED[k, ll]
     for start in range(0, n, B):
         nb = min(B, n - start)
         _load_block(
@@ -2479,7 +2506,7 @@ def exact_rows(
 
             # ---- Newton step on the KKT system with the exact Hessian of the Lagrangian
             _hessian(na, dof, dim, point_idx, rows, slide, moves, W, J3, LAM, L3, AX, H)
-            _lagrangian_hessian(na, dof, rank, H, USED, l_row, l_col, l_val, l_diag, T, HZ)
+            _lagrangian_hessian(na, dof, rank, H, COUPLED, l_row, l_col, l_val, l_diag, T, HZ)
             certain = False  # some rows have the certificate
             uncertain = na
             if nn > 0:
