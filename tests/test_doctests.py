@@ -7,6 +7,7 @@ import pytest
 
 MODULES = [
     "rectipose.linkage",
+    "rectipose.io.opensim",
     "rectipose.covariance",
     "rectipose.models.planar",
     "rectipose.rectify",

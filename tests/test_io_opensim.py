@@ -18,15 +18,16 @@ URDF = DATA / "humanoid.urdf"
 ENDS = ("hand_r", "hand_l", "toe_l")  # (a foot point sits on its ankle axis: the toe is moved by it)
 
 
-def read_mot(path):
-    """Header lines (up to endheader) and the table, read the way OpenSim's Storage does."""
+def raw_mot(path):
+    """Header lines (up to endheader) and the table, with pandas (not rectipose.io.read_mot)."""
     lines = Path(path).read_text().splitlines()
     end = lines.index("endheader")
     table = pd.read_csv(io.StringIO("\n".join(lines[end + 1 :])), sep="\t")
     return lines[:end], table
 
 
-def read_trc(path):
+def raw_trc(path):
+    """Lines, header values by key, marker names, data (not rectipose.io.read_trc)."""
     lines = Path(path).read_text().splitlines()
     meta = dict(zip(lines[1].split("\t"), lines[2].split("\t")))
     markers = [m for m in lines[3].split("\t")[2:] if m]
@@ -44,7 +45,7 @@ def test_mot_header_and_values(body, tmp_path):
     theta = np.random.default_rng(0).uniform(-1, 1, (4, body.dof))
     path = tmp_path / "walk.mot"
     write_mot(path, body, theta, time=[0.0, 0.01, 0.02, 0.03])
-    header, table = read_mot(path)
+    header, table = raw_mot(path)
     assert header[0] == "walk" and "version=1" in header and "inDegrees=yes" in header
     assert f"nRows={4}" in header and f"nColumns={body.dof + 1}" in header
     assert list(table.columns) == ["time", *body.coordinate_names]
@@ -58,7 +59,7 @@ def test_trc_header_and_values(body, tmp_path):
     points = body.forward(theta)
     path = tmp_path / "points.trc"
     write_trc(path, body, points, time=[0.0, 0.5, 1.0])
-    lines, meta, markers, data = read_trc(path)
+    lines, meta, markers, data = raw_trc(path)
     assert lines[0].split("\t") == ["PathFileType", "4", "(X/Y/Z)", "points.trc"]
     assert meta == {
         "DataRate": "2", "CameraRate": "2", "NumFrames": "3", "NumMarkers": str(len(markers)),
@@ -70,6 +71,81 @@ def test_trc_header_and_values(body, tmp_path):
     np.testing.assert_allclose(data[:, 1], [0.0, 0.5, 1.0])
     index = [body.point_names.index(m) for m in markers]
     np.testing.assert_allclose(data[:, 2:].reshape(3, -1, 3), points[:, index], rtol=1e-9, atol=1e-12)
+
+
+def rail(unit, angle="turn"):
+    """One joint: two slides (tx, ty) then an angle, in ``unit``."""
+    seg = rectipose.Segment(
+        "rail", "cart", 10.0, axes="Z", angles=[angle], slides="XY", slide_names=["tx", "ty"]
+    )
+    return rectipose.Linkage([seg], unit=unit)
+
+
+@pytest.mark.parametrize(
+    "unit, metres", [("m", 1.0), ("cm", 0.01), ("mm", 0.001), ("millimeters", 0.001), ("CM", 0.01)]
+)
+def test_mot_slides_in_metres(tmp_path, unit, metres):
+    """OpenSim's .mot has translations in metres (its models' unit): slides are converted."""
+    theta = np.array([[250.0, -40.0, 0.5], [10.0, 0.0, -1.0]])
+    path = tmp_path / "rail.mot"
+    write_mot(path, rail(unit), theta)
+    header, table = raw_mot(path)
+    np.testing.assert_allclose(table[["tx", "ty"]].to_numpy(), theta[:, :2] * metres, rtol=1e-9)
+    np.testing.assert_allclose(table["turn"], np.rad2deg(theta[:, 2]), rtol=1e-9)
+    assert "inDegrees=yes" in header and "Units are S.I. units (second, meters, Newtons, ...)" in header
+    note = [h for h in header if h.startswith("Translations are in meters")]
+    assert note == (
+        [] if metres == 1.0 else [f"Translations are in meters (converted from the model's unit, {unit})."]
+    )
+
+
+def test_mot_of_a_built_in_model_and_a_bvh_skeleton_in_metres(tmp_path):
+    """whole-body is in mm, a BVH skeleton labelled cm by default (or as read_bvh(unit=...) says)."""
+    model = rectipose.models.whole_body()
+    theta = model.angle_vector({"pelvis_ty": 950.0, "pelvis_tx": -120.0})  # mm
+    write_mot(tmp_path / "wb.mot", model, theta)
+    _, table = raw_mot(tmp_path / "wb.mot")
+    assert table["pelvis_ty"][0] == pytest.approx(0.95) and table["pelvis_tx"][0] == pytest.approx(-0.12)
+    bvh = Path(__file__).parents[1] / "examples" / "reach.bvh"
+    for unit, metres in (("cm", 0.01), ("m", 1.0), ("mm", 0.001)):
+        skeleton, frames, _ = rectipose.io.read_bvh(bvh, unit=unit)
+        write_mot(tmp_path / "reach.mot", skeleton, frames)
+        _, table = raw_mot(tmp_path / "reach.mot")
+        want = frames[:, skeleton.is_slide] * metres
+        np.testing.assert_allclose(table[skeleton.slide_names].to_numpy(), want, rtol=1e-9, atol=1e-12)
+    assert rectipose.io.read_bvh(bvh)[0].unit == "cm"
+
+
+def test_unknown_unit_is_refused_not_guessed(tmp_path):
+    """Slides in a unit OpenSim does not read: no .mot (no silent 10x/1000x error); no .trc at all."""
+    odd = rail("px")
+    with pytest.raises(ValueError, match=r"unit 'px'.*in meters: .*'unit' key.*--bvh-unit") as info:
+        write_mot(tmp_path / "x.mot", odd, np.zeros(3))
+    assert "\n" not in str(info.value)
+    with pytest.raises(ValueError, match=r"points of model 'linkage' \(unit 'px'\).*m, cm or mm"):
+        write_trc(tmp_path / "x.trc", odd, odd.forward(np.zeros(3)))
+    assert not list(tmp_path.iterdir())
+    # no slides: nothing to convert, the .mot is right whatever the unit
+    arm = rectipose.Linkage([rectipose.Segment("upper", "elbow", 30.0)], unit="px")
+    write_mot(tmp_path / "arm.mot", arm, [0.5])
+    assert raw_mot(tmp_path / "arm.mot")[1]["upper_0"][0] == pytest.approx(np.rad2deg(0.5))
+
+
+def test_mot_refuses_a_coordinate_name_with_whitespace(tmp_path):
+    """OpenSim splits a .mot's columns on spaces and tabs: such a name would shift every column."""
+    with pytest.raises(ValueError, match="coordinate 'the turn'.*spaces and tabs"):
+        write_mot(tmp_path / "x.mot", rail("m", angle="the turn"), np.zeros(3))
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("unit, written", [("m", "m"), ("millimeters", "mm"), ("Centimeters", "cm")])
+def test_trc_units_are_opensim_spellings_and_match_the_numbers(tmp_path, unit, written):
+    model = rail(unit)
+    theta = np.array([3.0, 4.0, 0.2])
+    write_trc(tmp_path / "p.trc", model, model.forward(theta))
+    _, meta, markers, data = raw_trc(tmp_path / "p.trc")
+    assert meta["Units"] == written
+    np.testing.assert_allclose(data[0, 2:].reshape(-1, 3), model.forward(theta)[[0, 1]], rtol=1e-9)
 
 
 def test_bad_arguments_write_nothing(body, tmp_path):
@@ -103,7 +179,7 @@ def test_cli_rectify_writes_a_mot_whose_angles_reach_the_targets(body, tmp_path,
     df.to_csv(src, index=False)
     out = tmp_path / "result.mot"
     assert main(["rectify", str(src), "-o", str(out), "--model", str(URDF), "--method", "exact", "-q"]) == 0
-    header, table = read_mot(out)
+    header, table = raw_mot(out)
     assert "inDegrees=yes" in header and list(table.columns) == ["time", *body.coordinate_names]
     np.testing.assert_allclose(table["time"], df["time"])
     values = table[list(body.coordinate_names)].to_numpy()
@@ -114,7 +190,7 @@ def test_cli_rectify_writes_a_mot_whose_angles_reach_the_targets(body, tmp_path,
         np.testing.assert_allclose(pts[:, body.point_names.index(name)], want, atol=1e-8)
     trc = tmp_path / "points.trc"
     assert main(["rectify", str(src), "-o", str(trc), "--model", str(URDF), "--method", "exact", "-q"]) == 0
-    _, meta, markers, data = read_trc(trc)
+    _, meta, markers, data = raw_trc(trc)
     index = [body.point_names.index(m) for m in markers]
     np.testing.assert_allclose(data[:, 2:].reshape(len(df), -1, 3), pts[:, index], atol=1e-8)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["points.trc", "pred.csv", "result.mot"]
@@ -126,12 +202,64 @@ def test_cli_forward_writes_a_trc(body, tmp_path):
     df.to_csv(src, index=False)
     out = tmp_path / "points.trc"
     assert main(["forward", str(src), "-o", str(out), "--model", str(URDF), "-q"]) == 0
-    _, meta, markers, data = read_trc(out)
+    _, meta, markers, data = raw_trc(out)
     values = df[list(body.coordinate_names)].to_numpy()
     pts = body.forward(np.where(body.is_slide, values, np.deg2rad(values)))
     index = [body.point_names.index(m) for m in markers]
     np.testing.assert_allclose(data[:, 2:].reshape(len(df), -1, 3), pts[:, index], rtol=1e-9, atol=1e-12)
     assert meta["DataRate"] == "10"  # from the time column, 0.1 s apart
+
+
+REACH = Path(__file__).parents[1] / "examples" / "reach.bvh"
+
+
+def test_cli_bvh_unit_sets_the_mot_and_trc_units(tmp_path):
+    """--bvh-unit labels a BVH model: .mot slides converted from it, .trc Units named by it."""
+    skeleton, frames, _ = rectipose.io.read_bvh(REACH)
+    frames = frames[:2]
+    df = pd.DataFrame(
+        np.where(skeleton.is_slide, frames, np.rad2deg(frames)), columns=list(skeleton.coordinate_names)
+    )
+    src = tmp_path / "frames.csv"
+    df.to_csv(src, index=False)
+    for option, metres in (([], 0.01), (["--bvh-unit", "m"], 1.0), (["--bvh-unit", "mm"], 0.001)):
+        out = tmp_path / "out.trc"
+        assert main(["forward", str(src), "-o", str(out), "--model", str(REACH), "-q", *option]) == 0
+        _, meta, markers, data = raw_trc(out)
+        assert meta["Units"] == (option[1] if option else "cm")
+        index = [skeleton.point_names.index(m) for m in markers]  # the numbers: the file's, unscaled
+        np.testing.assert_allclose(
+            data[:, 2:].reshape(2, -1, 3), skeleton.forward(frames)[:, index], atol=1e-8
+        )
+        hand = skeleton.forward(frames)[:, skeleton.point_names.index("RightHand_end")]
+        df[["RightHand_end_target_x", "RightHand_end_target_y", "RightHand_end_target_z"]] = hand
+        df.to_csv(src, index=False)
+        mot = tmp_path / "out.mot"
+        code = main(
+            ["rectify", str(src), "-o", str(mot), "--model", str(REACH), "--method", "exact", "-q", *option]
+        )
+        assert code == 0
+        _, table = raw_mot(mot)
+        # the targets are where the prediction already is: the rectified slides are the given ones
+        want = frames[:, skeleton.is_slide] * metres
+        np.testing.assert_allclose(table[skeleton.slide_names].to_numpy(), want, rtol=1e-7, atol=1e-9)
+        df = df[list(skeleton.coordinate_names)]
+
+
+def test_cli_unknown_unit_and_misplaced_bvh_unit_exit_2_before_any_work(tmp_path, capsys):
+    model = tmp_path / "rail.toml"
+    rail("px").to_toml(model)
+    src = tmp_path / "in.csv"
+    pd.DataFrame({"tx": [1.0], "ty": [2.0], "turn": [3.0], "cart_target_x": [1.0]}).to_csv(src, index=False)
+    code = main(["rectify", str(src), "-o", str(tmp_path / "out.mot"), "--model", str(model)])
+    err = capsys.readouterr().err
+    assert code == 2 and "unit 'px'" in err and "--bvh-unit" in err and len(err.strip().splitlines()) == 1
+    code = main(
+        ["rectify", str(src), "-o", str(tmp_path / "out.csv"), "--model", str(URDF), "--bvh-unit", "m"]
+    )
+    err = capsys.readouterr().err
+    assert code == 2 and "--bvh-unit: only with a .bvh model" in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in.csv", "rail.toml"]
 
 
 def test_cli_rectify_on_a_bvh_skeleton(tmp_path):

@@ -190,6 +190,10 @@ def test_cli_bvh_round_trip_equals_python(walk, tmp_path):
     np.testing.assert_allclose(body["time"], FRAME_TIME * np.arange(N_FRAMES), atol=1e-12)
     np.testing.assert_allclose(body[linkage.coordinate_names].to_numpy()[:, rot],
                                np.rad2deg(theta2[:, rot]), rtol=1e-8, atol=1e-8)  # fmt: skip
+    # and the position channels in metres (the skeleton is labelled cm: BVH states no unit)
+    np.testing.assert_allclose(
+        body[linkage.slide_names].to_numpy(), 0.01 * theta2[:, ~rot], rtol=1e-8, atol=1e-10
+    )
 
 
 def test_cli_flagged_motion_keeps_prediction(walk, tmp_path):
@@ -341,3 +345,4 @@ def test_cli_table_of_one_motion_to_mot_in_frame_order(walk, tmp_path):
     rot = ~linkage.is_slide
     got, want = body[names].to_numpy(), table[[f"{c}_rectified" for c in names]].to_numpy()
     np.testing.assert_allclose(got[:, rot], want[:, rot], rtol=1e-8, atol=1e-8)
+    np.testing.assert_allclose(got[:, ~rot], 0.01 * want[:, ~rot], rtol=1e-8, atol=1e-10)  # cm -> m

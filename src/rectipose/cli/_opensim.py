@@ -4,9 +4,11 @@
 
 The command writes its usual table to a temporary CSV file; the columns the
 format needs are then written with :func:`rectipose.io.write_mot`
-(``<coordinate>_rectified``, or ``<coordinate>`` for ``forward``) or
-:func:`rectipose.io.write_trc` (``<point>_x``, ...). A ``time`` column of the
-input gives the times (seconds); otherwise rows are 0, 1, 2, ... seconds apart.
+(``<coordinate>_rectified``, or ``<coordinate>`` for ``forward``; slides converted
+to metres) or :func:`rectipose.io.write_trc` (``<point>_x``, ...; ``Units`` the
+model's). A ``time`` column of the input gives the times (seconds); otherwise rows
+are 0, 1, 2, ... seconds apart. A model whose unit OpenSim would not read (not
+``m``, ``cm``, ``mm``) is refused before any work.
 """
 
 from __future__ import annotations
@@ -61,6 +63,9 @@ def write_motion(
     if mot and coordinates is None:
         raise ValueError(f"Expected a table or .trc output for this command, got {output!r}")
     check_output(output, "output", MOTION_SUFFIXES if coordinates is not None else (".trc",))
+    from ..io.opensim import check_opensim_output
+
+    check_opensim_output(output, linkage)  # its unit: before the work, not after
     with tempfile.TemporaryDirectory(prefix="rectipose-") as tmp:
         table = os.path.join(tmp, "table.csv")
         report = run_table(table)

@@ -186,6 +186,14 @@ def _common(p: argparse.ArgumentParser, command: str, motion: bool = False) -> N
     )
     add_stature_option(p)
     p.add_argument(
+        "--bvh-unit",
+        choices=BVH_UNITS,
+        help="length unit of a .bvh model"
+        + (" or INPUT" if motion else "")
+        + " (BVH files do not state it; default cm): the unit of its position channels and "
+        "points, converted to metres in a .mot and named in a .trc",
+    )
+    p.add_argument(
         "--lengths",
         nargs="+",
         metavar="L",
@@ -377,8 +385,30 @@ def _finish(args: argparse.Namespace, report) -> int:
     return EXIT_FAILED_ROWS if report.failed else EXIT_OK
 
 
+#: ``--bvh-unit`` choices: the length units OpenSim reads (see :func:`rectipose.io.opensim_unit`).
+BVH_UNITS = ("mm", "cm", "m")
+
+
 def _model(args: argparse.Namespace):
+    """The ``--model`` linkage; a BVH file's labelled with ``--bvh-unit`` (default cm)."""
+    if _is_bvh(args.model or "") and args.stature is None:
+        from ..io import linkage_from_bvh
+
+        return linkage_from_bvh(args.model, unit=args.bvh_unit or "cm")
+    if args.bvh_unit is not None and not _is_bvh(args.model or ""):
+        raise UsageError(
+            f"--bvh-unit: only with a .bvh model{' or INPUT' if args.command == 'rectify-motion' else ''}"
+            f" (the unit of a file that does not state it), got --model {args.model!r}"
+        )
     return load_model_option(args.model, args.stature)
+
+
+def _check_opensim_output(output: str, linkage) -> None:
+    """Before any work: a ``.mot``/``.trc`` output this linkage can be written to (its unit)."""
+    from ..io.opensim import check_opensim_output
+
+    if is_motion_output(output):
+        check_opensim_output(output, linkage)
 
 
 def _guard(run):
@@ -497,9 +527,10 @@ def run_rectify_motion(args: argparse.Namespace) -> int:
     if bvh_in:
         from ..io import read_bvh
 
-        linkage, theta, frame_time = read_bvh(args.input)
+        linkage, theta, frame_time = read_bvh(args.input, unit=args.bvh_unit or "cm")
     else:
         linkage = _model(args)
+    _check_opensim_output(args.output, linkage)
     cov = prior.read_covariance(args.cov, linkage, degrees=degrees) if args.cov else None
     return _finish(
         args,

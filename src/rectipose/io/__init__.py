@@ -6,6 +6,8 @@ Readers (each also a :class:`~rectipose.Linkage` classmethod):
 - :func:`~rectipose.io.linkage_from_mjcf` (``rectipose.io.mjcf``, MuJoCo's compiler:
   ``pip install "rectipose[mujoco]"``), also from a compiled ``mujoco.MjModel``;
 - :func:`~rectipose.io.read_bvh` (``rectipose.io.bvh``): skeleton, frames and frame time;
+- :func:`~rectipose.io.read_mot`, :func:`~rectipose.io.read_trc` (``rectipose.io.opensim``): an
+  OpenSim motion (coordinates, degrees and metres in the file) and marker file back;
 - :func:`~rectipose.io.load_file`: by suffix (``.toml``, ``.urdf``, ``.xml``/``.mjcf``, ``.bvh``).
 
 Writers (atomic): :func:`~rectipose.io.write_bvh`, :func:`~rectipose.io.write_mot`,
@@ -25,7 +27,7 @@ from pathlib import Path
 
 from .bvh import linkage_from_bvh, read_bvh, write_bvh
 from .mjcf import linkage_from_mjcf, qpos_from_theta, theta_from_qpos
-from .opensim import marker_names, write_mot, write_trc
+from .opensim import MotFile, TrcFile, marker_names, opensim_unit, read_mot, read_trc, write_mot, write_trc
 from .toml import dumps_model, write_toml
 from .urdf import linkage_from_urdf
 
@@ -39,6 +41,11 @@ __all__ = [
     "write_bvh",
     "write_mot",
     "write_trc",
+    "read_mot",
+    "read_trc",
+    "MotFile",
+    "TrcFile",
+    "opensim_unit",
     "write_toml",
     "dumps_model",
     "marker_names",
