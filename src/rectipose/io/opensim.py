@@ -509,12 +509,12 @@ def read_mot(path: str | os.PathLike, linkage=None, *, in_degrees: bool | None =
             counts.setdefault(key, (_count(text, simm[2], simm[1], i + 1), i + 1))
     flag = header.get("inDegrees")
     if flag is not None:
+        line = max(i for i in range(end) if lines[i].split("=")[0].strip() == "inDegrees") + 1
         if flag.lower() not in ("yes", "no"):
-            line = next(i for i in range(end) if lines[i].strip().startswith("inDegrees")) + 1
             raise text.error(f"expected inDegrees=yes or inDegrees=no, got inDegrees={flag}", line)
         degrees = flag.lower() == "yes"
         if in_degrees is not None and bool(in_degrees) != degrees:
-            raise text.error(f"in_degrees={in_degrees} disagrees with the file's inDegrees={flag}")
+            raise text.error(f"in_degrees={in_degrees} disagrees with the file's inDegrees={flag}", line)
     elif in_degrees is None:
         raise text.error(
             "no inDegrees line, so the rotations' unit is unknown: pass in_degrees=True or False"
@@ -556,8 +556,8 @@ def read_mot(path: str | os.PathLike, linkage=None, *, in_degrees: bool | None =
             unit = opensim_unit(linkage.unit)
             if unit is None:
                 raise text.error(
-                    f"cannot convert its translations (meters) to model {linkage.name!r}'s unit "
-                    f"{linkage.unit!r}: {_UNIT_HINT}"
+                    f"cannot convert its translations (meters) to the unit {linkage.unit!r} of model "
+                    f"{linkage.name!r}: {_UNIT_HINT}"
                 )
             values = np.where(linkage.is_slide, values / METRES_PER_UNIT[unit], values)
         if degrees:
