@@ -17,8 +17,9 @@ is a few keywords). Conventions, as BVH readers use them:
   usual layout); a joint with a nonzero ``OFFSET`` and channels adds an
   auxiliary point ``<joint>.joint`` (see ``rectipose.io._tree``).
 
-BVH does not state its length unit: ``unit=`` labels it (default ``"cm"``);
-numbers are never scaled.
+BVH does not state its length unit: ``unit=`` labels it (default ``"cm"``; the
+command line's ``--bvh-unit``); numbers are never scaled here, but OpenSim output
+converts from that unit (:func:`rectipose.io.write_mot`: metres).
 """
 
 from __future__ import annotations
@@ -219,7 +220,10 @@ def read_bvh(path: str | os.PathLike, *, unit: str = "cm", name: str | None = No
     path : str or path
         The ``.bvh`` file.
     unit : str, default "cm"
-        The file's length unit (a label: BVH does not state it; nothing is scaled).
+        The file's length unit (a label: BVH does not state it; nothing is scaled). It
+        becomes ``linkage.unit``, which OpenSim output relies on: a ``.mot`` converts
+        the position channels from it to metres and a ``.trc`` names it, so give the
+        right one (``"mm"``, ``"cm"`` or ``"m"``; ``--bvh-unit`` on the command line).
     name : str, optional
         The linkage's name (default: the file's stem).
 

@@ -432,7 +432,7 @@ def _check_time(text: _Text, time: np.ndarray, first: int, column: str) -> None:
 
 
 def read_mot(path: str | os.PathLike, linkage=None, *, in_degrees: bool | None = None) -> MotFile:
-    """Read an OpenSim motion or storage file (``.mot``, ``.sto``): :func:`write_mot` reversed.
+    """Read an OpenSim motion or storage file (``.mot``, ``.sto``): :func:`~rectipose.io.write_mot` reversed.
 
     The header is read as OpenSim reads it: every line up to ``endheader``; ``key=value``
     lines are kept (``inDegrees=yes`` or ``no`` says the rotations' unit; ``nRows`` and
@@ -578,7 +578,7 @@ def _count(text: _Text, value: str, key: str, line: int) -> int:
 
 
 def read_trc(path: str | os.PathLike, *, unit: str | None = None) -> TrcFile:
-    """Read a marker file (``.trc``) as OpenSim's ``TRCFileAdapter`` does: :func:`write_trc` reversed.
+    """A marker file (``.trc``) read as OpenSim's TRCFileAdapter does: :func:`~rectipose.io.write_trc` undone.
 
     Parameters
     ----------
