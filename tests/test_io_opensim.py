@@ -246,6 +246,25 @@ def test_cli_bvh_unit_sets_the_mot_and_trc_units(tmp_path):
         df = df[list(skeleton.coordinate_names)]
 
 
+def test_cli_rectify_motion_bvh_input_with_bvh_unit(tmp_path):
+    """A .bvh INPUT labelled by --bvh-unit: the same motion; its .mot slides converted from that unit."""
+    targets = REACH.parent / "reach_targets.csv"
+    args = ["rectify-motion", str(REACH), "--targets", str(targets), "--time-scale", "8", "-q"]
+    assert main([*args, "-o", str(tmp_path / "out.csv")]) == 0
+    hips = ["Hips_Xposition", "Hips_Yposition", "Hips_Zposition"]
+    table = pd.read_csv(tmp_path / "out.csv").sort_values("frame")
+    rectified = table[[f"{c}_rectified" for c in hips]].to_numpy()  # the file's numbers
+    assert np.abs(rectified).max() > 1.0  # the hips do move
+    for option, metres in (([], 0.01), (["--bvh-unit", "cm"], 0.01), (["--bvh-unit", "m"], 1.0)):
+        out = tmp_path / "out.mot"
+        assert main([*args, "-o", str(out), *option]) == 0
+        np.testing.assert_allclose(
+            raw_mot(out)[1][hips].to_numpy(), metres * rectified, rtol=1e-8, atol=1e-12
+        )
+    assert main([*args, "-o", str(tmp_path / "m.trc"), "--bvh-unit", "m"]) == 0
+    assert raw_trc(tmp_path / "m.trc")[1]["Units"] == "m"
+
+
 def test_cli_unknown_unit_and_misplaced_bvh_unit_exit_2_before_any_work(tmp_path, capsys):
     model = tmp_path / "rail.toml"
     rail("px").to_toml(model)
