@@ -391,7 +391,9 @@ BVH_UNITS = ("mm", "cm", "m")
 
 def _model(args: argparse.Namespace):
     """The ``--model`` linkage; a BVH file's labelled with ``--bvh-unit`` (default cm)."""
-    if _is_bvh(args.model or "") and args.stature is None:
+    import os
+
+    if _is_bvh(args.model or "") and args.stature is None and os.path.isfile(args.model):
         from ..io import linkage_from_bvh
 
         return linkage_from_bvh(args.model, unit=args.bvh_unit or "cm")
