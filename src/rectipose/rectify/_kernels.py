@@ -745,6 +745,53 @@ def _compact(
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
+def _certain_first(
+    n, GC, ST, ROW, X1, r1, X2, r2, X3, r3, X4, r4, X5, r5, X6, r6, X7, r7, X8, r8, X9, r9, X10, r10,
+    X11, r11, X12, r12, X13, r13, X14, r14, X15, r15,
+):  # fmt: skip
+    """Move the slots of ``0 .. n`` with the convexity certificate (``GC[b]`` 1) to the front; their number.
+
+    Swaps every per-slot array as :func:`_compact` does, so that the range-space
+    step runs over those slots only; a slot's arithmetic does not depend on where
+    it sits, so every posture keeps its bits.
+    """
+    i = 0
+    j = n - 1
+    while True:
+        while i < n and GC[i] > 0.5:
+            i += 1
+        while j > i and not (GC[j] > 0.5):
+            j -= 1
+        if j <= i:
+            break
+        a = GC[i]
+        GC[i] = GC[j]
+        GC[j] = a
+        a = ST[i]
+        ST[i] = ST[j]
+        ST[j] = a
+        t = ROW[i]
+        ROW[i] = ROW[j]
+        ROW[j] = t
+        _swap(X1, r1, i, j)
+        _swap(X2, r2, i, j)
+        _swap(X3, r3, i, j)
+        _swap(X4, r4, i, j)
+        _swap(X5, r5, i, j)
+        _swap(X6, r6, i, j)
+        _swap(X7, r7, i, j)
+        _swap(X8, r8, i, j)
+        _swap(X9, r9, i, j)
+        _swap(X10, r10, i, j)
+        _swap(X11, r11, i, j)
+        _swap(X12, r12, i, j)
+        _swap(X13, r13, i, j)
+        _swap(X14, r14, i, j)
+        _swap(X15, r15, i, j)
+    return i
+
+
+@njit(cache=_CACHE, fastmath=_FM, _nrt=False)
 def _store_block(
     n,
     dim,
@@ -2513,8 +2560,13 @@ def exact_rows(
                 uncertain = _convexity_certificate(na, rank, HZ, GC, D, ST)
                 certain = uncertain < na
             if certain:
+                # the certified slots first (few, typically), and the range-space step over them only
+                nc = _certain_first(
+                    na, GC, ST, ROW, TH0, dof, TG, m, LN, nseg, SC, one, TOL, one, IT, one, MU, one,
+                    Z, rank, CC, m, MISS, one, G, m * rank, GL, m * m, HZ, rank * rank, TH, dof, P, 3 * npx,
+                )  # fmt: skip
                 _range_space_step(
-                    na, m, rank, HZ, HL, G, XG, SG, SGL, Z, YV, CC, LAMR, V, DZR, OKL, ZERO, ACC, GC, ST
+                    nc, m, rank, HZ, HL, G, XG, SG, SGL, Z, YV, CC, LAMR, V, DZR, OKL, ZERO, ACC, GC, ST
                 )
             if uncertain > 0:
                 _null_space_step(
