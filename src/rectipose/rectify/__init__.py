@@ -205,7 +205,7 @@ def _result(
     if valid.size:
         c, _ = problem.evaluate(state.theta[valid], valid)
         residual[valid] = np.linalg.norm(c, axis=1)
-    white = np.linalg.pinv(problem.factor)
+    white = problem.white
     # on the covariance's own scale: the solvers saw it divided by cov_scale
     distance = np.linalg.norm((state.theta - problem.theta0) @ white.T, axis=1) / np.sqrt(problem.cov_scale)
     distance[~problem.valid] = np.nan

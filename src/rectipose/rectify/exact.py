@@ -76,7 +76,7 @@ def solve_exact(
     m = problem.n_rows
     z = np.zeros((problem.n, rank))
     if start is not None:
-        z = np.nan_to_num((start - problem.theta0) @ np.linalg.pinv(fac).T)
+        z = np.nan_to_num((start - problem.theta0) @ problem.white.T)
     mu = np.zeros(problem.n)
     eye = np.eye(rank)
     best = np.full(problem.n, np.inf)

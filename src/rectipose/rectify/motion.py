@@ -834,7 +834,7 @@ def rectify_motion(
     if rows.size:
         c, _ = problem.evaluate(out[rows][:, frames].reshape(rows.size, -1), rows)
         residual[rows] = np.linalg.norm(c, axis=1)
-    white = np.linalg.pinv(problem.factor)
+    white = problem.white
     distance = np.linalg.norm(delta @ white.T, axis=1) / np.sqrt(problem.cov_scale)
     distance[~valid] = np.nan
     res = MotionRectification(

@@ -10,6 +10,7 @@ indices). Building is kept apart from solving so tests can inspect problems.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -95,6 +96,14 @@ class Problem:
     out_of_reach: np.ndarray | None = None
     evaluate_second: EvaluateSecond | None = None
     slides: np.ndarray | None = None
+
+    @functools.cached_property
+    def white(self) -> np.ndarray:
+        """``pinv(factor)``, shape (rank, dof): whitened coordinates ``z = white @ (theta - theta0)``.
+
+        Computed once per problem (the solvers, the limits and the result each need it).
+        """
+        return np.linalg.pinv(self.factor)
 
     @property
     def n(self) -> int:
