@@ -1,7 +1,8 @@
-"""Shared test configuration: hypothesis profiles, headless plotting."""
+"""Shared test configuration: hypothesis profiles, headless plotting, compiles for a cold cache."""
 
 import os
 
+import _warm_up
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, settings
@@ -24,3 +25,13 @@ settings.load_profile("ci" if os.environ.get("CI") else "dev")
 def rng():
     """A seeded generator per test."""
     return np.random.default_rng(12345)
+
+
+def pytest_collection_finish(session):
+    """On a cold Numba cache, compile what the session needs alongside it (tests/_warm_up.py)."""
+    if not session.config.option.collectonly:
+        _warm_up.start(session.items)
+
+
+def pytest_sessionfinish(session):
+    _warm_up.stop()

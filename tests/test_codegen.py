@@ -15,6 +15,7 @@ import sys
 import warnings
 from pathlib import Path
 
+import _warm_up
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -73,9 +74,22 @@ def planar(rng, n):
 
 
 CONFIGS = {"seated_reach": seated_reach, "general_chain": general_chain, "planar": planar}
+#: The generated kernels this module compiles into the shared cache, as (configuration, method, lane
+#: width; ``None``: the CPU's): on a cold cache tests/_warm_up.py compiles them while earlier tests run.
+KERNELS = [(config, method, None) for config in CONFIGS for method in ("paper", "exact")] + [
+    ("planar", method, lanes)
+    for lanes in (_codegen.NARROW_LANES, _codegen.WIDE_LANES)
+    for method in ("paper", "exact")
+]
 #: At most this share of a batch leaves the generated kernel's common path for the generic kernel
 #: (the general chain's random postures are often near a singularity: many updates, curved paths).
 HANDED_ON = {"seated_reach": 0.02, "general_chain": 0.8, "planar": 0.1}
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _kernels_compiled_alongside():
+    """The kernels of ``KERNELS`` compiled in other processes during the session's earlier tests."""
+    _warm_up.wait_generated()
 
 
 def with_bad_rows(linkage, pred, target, rng):
