@@ -4,8 +4,9 @@ Each configuration below compiles its kernels once per machine (cached on
 disk with the generated source, see ``rectipose.rectify._codegen``), so the
 configurations are few and fixed: the benchmark's seated reach with a
 diagonal covariance; a 3-D chain with general axes, an offset, two
-constrained points and a correlated covariance (a dense factor); a planar
-arm.
+constrained points and unequal variances; a planar arm with a correlated
+covariance (a dense factor). (The dense factor is the planar arm's: in the
+3-D chain's exact kernel it took its compile from one to three minutes.)
 """
 
 import hashlib
@@ -22,7 +23,7 @@ from scipy.spatial.transform import Rotation
 from test_fast import assert_same
 
 import rectipose
-from rectipose import Linkage, Segment, covariance, models, rectify
+from rectipose import Linkage, Segment, models, rectify
 from rectipose.rectify import _codegen, fast
 
 pytest.importorskip("numba")
@@ -40,7 +41,7 @@ def seated_reach(rng, n):
 
 
 def general_chain(rng, n):
-    """General (non-coordinate) axes, a fixed offset, targets for two points, a correlated covariance."""
+    """General (non-coordinate) axes, a fixed offset, targets for two points, unequal variances."""
     linkage = Linkage(
         [
             Segment("a", "p1", 1.0, direction=(0.3, 0.9, 0.2), axes=["Z", [0.3, 0.5, 0.81]]),
@@ -58,8 +59,7 @@ def general_chain(rng, n):
         root="p0",
         dim=3,
     )
-    a = rng.normal(size=(7, 7))
-    cov = 0.002 * (a @ a.T / 7 + 0.5 * np.eye(7))
+    cov = np.diag(0.002 * rng.uniform(0.5, 2.0, size=7))
     true = 0.5 * rng.normal(size=(n, 7))
     pred = true + rng.multivariate_normal(np.zeros(7), cov, size=n)
     pts = linkage.forward(true)
@@ -67,10 +67,12 @@ def general_chain(rng, n):
 
 
 def planar(rng, n):
+    """A planar arm, a correlated covariance (a dense factor)."""
     linkage = models.planar_arm([300.0, 250.0, 180.0])
     true = np.deg2rad([30.0, 40.0, 20.0]) + 0.2 * rng.normal(size=(n, 3))
     pred = true + np.deg2rad(3.0) * rng.standard_normal((n, 3))
-    return linkage, pred, linkage.forward(true)[:, -1], covariance.isotropic(3, np.deg2rad(3.0))
+    correlation = np.array([[1.0, -0.35, 0.25], [-0.35, 1.0, -0.3], [0.25, -0.3, 1.0]])
+    return linkage, pred, linkage.forward(true)[:, -1], np.deg2rad(3.0) ** 2 * correlation
 
 
 CONFIGS = {"seated_reach": seated_reach, "general_chain": general_chain, "planar": planar}
