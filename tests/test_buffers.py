@@ -96,21 +96,24 @@ def test_a_forked_child_starts_with_an_empty_pool_and_a_free_lock():
         lock.release()
 
 
-def test_a_result_kept_in_part_keeps_only_that_part():
+def test_a_result_kept_in_part_keeps_only_that_part(monkeypatch):
+    # the generic kernel (a generated one, compiled or not, would be another test's subject)
+    monkeypatch.setenv("RECTIPOSE_SPECIALISE", "0")
     linkage = models.seated_reach()
     rng = np.random.default_rng(0)
-    n = 200_003  # theta 11 MB, points 24 MB: pooled; not a whole number of kernel blocks
+    n = 80_003  # theta 4.5 MB, points 15 MB: pooled, the 1-D fields not; not a whole number of kernel blocks
+    assert n * 7 * 8 >= _buffers.MIN_BYTES > n * 8
     true = np.deg2rad([-15.0, 2.0, 10.0, 45.0, 10.0, 30.0, 70.0]) + 0.1 * rng.normal(size=(n, 7))
     pred = true + np.deg2rad(2.0) * rng.standard_normal((n, 7))
     target = linkage.forward(true)[:, -1]
-    first = rectipose.rectify(linkage, pred, target)
+    first = rectipose.rectify(linkage, pred, target, backend="numba")
     expected = {name: getattr(first, name).copy() for name in ("theta", "points", "residual", "iterations")}
     theta, points_address = first.theta, first.points.ctypes.data
     del first
     points_bytes = n * linkage.n_points * 3 * 8
     assert points_bytes <= _buffers.kept_bytes() < points_bytes + 2 * _buffers.ALIGN  # the angles' stays
     # a second batch writes into the reused memory: its answers are its own, not the first batch's
-    second = rectipose.rectify(linkage, pred[::-1].copy(), target[::-1].copy())
+    second = rectipose.rectify(linkage, pred[::-1].copy(), target[::-1].copy(), backend="numba")
     assert second.points.ctypes.data == points_address
     assert _buffers.kept_bytes() == 0
     for name, value in expected.items():
