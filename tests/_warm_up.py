@@ -12,8 +12,9 @@ them compiled in other processes while the tests run:
   changes no test's backend. How small batches behave on a cold cache is tested in
   tests/test_cold_start.py, in a fresh process or with the settings it patches;
 * the kernels generated for tests/test_codegen.py (its ``KERNELS``), in ``WORKERS`` processes at low
-  priority (``python tests/_warm_up.py I N``), started only where that module is collected, and
-  waited for (``wait_generated``) before its first test.
+  priority (``python tests/_warm_up.py I N``), started where that module is collected after other
+  tests (to run alongside: alone, its tests compile what they use), and waited for
+  (``wait_generated``) before its first test.
 
 The kernels are compiled by the code path the tests take (``fast._specialised_args`` with
 ``RECTIPOSE_SPECIALISE=1``), for the same sources and argument types, so the tests still run and
@@ -26,6 +27,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -60,27 +62,35 @@ def start(items) -> None:
         fast._noted = True  # and says nothing of it (the log line would land in a test's output)
         for method in cold:
             fast._compile_generic_later(method)
-    if any(getattr(getattr(item, "module", None), "__name__", "") == "test_codegen" for item in items):
+    modules = [getattr(getattr(item, "module", None), "__name__", "") for item in items]
+    if "test_codegen" in modules[1:] and modules[0] != "test_codegen":  # with earlier tests to run alongside
+        jobs = _pending()
         script = str(Path(__file__).resolve())
         env = dict(os.environ, RECTIPOSE_SPECIALISE="1")
+        count = min(WORKERS, len(jobs))
         _workers.extend(
             subprocess.Popen(
-                [sys.executable, script, str(i), str(WORKERS)],
+                [sys.executable, script, str(i), str(count)],
                 stdin=subprocess.DEVNULL,
                 stdout=subprocess.DEVNULL,
                 stderr=subprocess.PIPE,
                 env=env,
             )
-            for i in range(WORKERS)
+            for i in range(count)
         )
 
 
 def wait_generated() -> None:
-    """Wait for the processes compiling test_codegen's kernels (a failure there is reported here)."""
+    """Wait for the processes compiling test_codegen's kernels; one that failed is reported as a warning.
+
+    (The tests then compile what is missing themselves, and fail there if a kernel does not compile.)
+    """
     while _workers:
         worker = _workers.pop()
         _, err = worker.communicate()
-        assert worker.returncode == 0, err.decode(errors="replace")[-4000:]
+        if worker.returncode != 0:
+            text = err.decode(errors="replace")[-2000:]
+            warnings.warn(f"tests/_warm_up.py exited with {worker.returncode}:\n{text}", stacklevel=2)
 
 
 def stop() -> None:
@@ -92,33 +102,41 @@ def stop() -> None:
         worker.communicate()
 
 
-def _compile_share(index: int, count: int) -> None:
-    """Compile this process's share of test_codegen's ``KERNELS`` (shared out by source size)."""
+def _pending() -> list[tuple]:
+    """test_codegen's ``KERNELS`` not compiled yet: ``(source size, linkage, prep, method, lanes)`` each."""
     import test_codegen
 
     from rectipose.rectify import _codegen, fast
 
     default_lanes = _codegen.lanes
     jobs, sources = [], set()
-    for config, method, lanes in test_codegen.KERNELS:
-        _codegen.lanes = default_lanes if lanes is None else (lambda width=lanes: width)
-        linkage, pred, target, cov = test_codegen.CONFIGS[config](np.random.default_rng(0), 4)
-        prep = fast._prepare(linkage, pred, target, cov, None, None, None)
-        key = fast._generated_key(linkage, prep, method)
-        write = _codegen.paper_source if method == "paper" else _codegen.exact_source
-        source = write(linkage, key[1], linkage.dim, key[3])
-        if source not in sources and not _codegen.compiled(source):
-            sources.add(source)
-            jobs.append((len(source), linkage, prep, method, _codegen.lanes))
-    shares = [0] * count  # largest first, each to the lightest share
-    for job in sorted(jobs, key=lambda j: -j[0]):
+    try:
+        for config, method, lanes in test_codegen.KERNELS:
+            _codegen.lanes = default_lanes if lanes is None else (lambda width=lanes: width)
+            linkage, pred, target, cov = test_codegen.CONFIGS[config](np.random.default_rng(0), 4)
+            prep = fast._prepare(linkage, pred, target, cov, None, None, None)
+            key = fast._generated_key(linkage, prep, method)
+            write = _codegen.paper_source if method == "paper" else _codegen.exact_source
+            source = write(linkage, key[1], linkage.dim, key[3])
+            if source not in sources and not _codegen.compiled(source):
+                sources.add(source)
+                jobs.append((len(source), linkage, prep, method, _codegen.lanes))
+    finally:
+        _codegen.lanes = default_lanes
+    return jobs
+
+
+def _compile_share(index: int, count: int) -> None:
+    """Compile this process's share of the pending kernels (largest first, each to the lightest share)."""
+    from rectipose.rectify import _codegen, fast
+
+    shares = [0] * count
+    for size, linkage, prep, method, lanes in sorted(_pending(), key=lambda job: -job[0]):
         share = shares.index(min(shares))
-        shares[share] += job[0]
+        shares[share] += size
         if share == index:
-            _codegen.lanes = job[4]
-            _, linkage, prep, method, _ = job
+            _codegen.lanes = lanes
             assert fast._specialised_args(linkage, prep, method, 1, None, mode="1") is not None
-    _codegen.lanes = default_lanes
 
 
 if __name__ == "__main__":
