@@ -11,10 +11,11 @@ them compiled in other processes while the tests run:
   for that child, small batches included (``fast.NUMPY_BELOW`` is 0 for the session): a cold cache
   changes no test's backend. How small batches behave on a cold cache is tested in
   tests/test_cold_start.py, in a fresh process or with the settings it patches;
-* the kernels generated for tests/test_codegen.py (its ``KERNELS``), in ``WORKERS`` processes at low
-  priority (``python tests/_warm_up.py I N``), started where that module is collected after other
-  tests (to run alongside: alone, its tests compile what they use), and waited for
-  (``wait_generated``) before its first test.
+* the kernels generated for tests/test_codegen.py (its ``KERNELS``), where that module is collected
+  after other tests (to run alongside them: alone, its tests compile what they use), in ``WORKERS``
+  processes at low priority, each starting once a generic compile is done
+  (``python tests/_warm_up.py I N PID``); test_codegen waits for them (``wait_generated``) before
+  its first test.
 
 The kernels are compiled by the code path the tests take (``fast._specialised_args`` with
 ``RECTIPOSE_SPECIALISE=1``), for the same sources and argument types, so the tests still run and
@@ -68,9 +69,12 @@ def start(items) -> None:
         script = str(Path(__file__).resolve())
         env = dict(os.environ, RECTIPOSE_SPECIALISE="1")
         count = min(WORKERS, len(jobs))
+        # each starts compiling once a generic compile is done (they need the cores first)
+        after = [getattr(fast._compiling.get(("generic", method)), "pid", 0) for method in cold]
+        after += [0] * count
         _workers.extend(
             subprocess.Popen(
-                [sys.executable, script, str(i), str(count)],
+                [sys.executable, script, str(i), str(count), str(after[i])],
                 stdin=subprocess.DEVNULL,
                 stdout=subprocess.DEVNULL,
                 stderr=subprocess.PIPE,
@@ -139,7 +143,13 @@ def _compile_share(index: int, count: int) -> None:
             assert fast._specialised_args(linkage, prep, method, 1, None, mode="1") is not None
 
 
-if __name__ == "__main__":
+if __name__ == "__main__":  # python tests/_warm_up.py INDEX COUNT PID: compile share INDEX once PID ended
+    import time
+
+    from rectipose.rectify import _codegen
+
     os.nice(10)  # the spare core's work: the tests' own process goes first
     sys.path.insert(0, str(Path(__file__).resolve().parent))
+    while int(sys.argv[3]) and _codegen.alive(int(sys.argv[3])):
+        time.sleep(0.5)
     _compile_share(int(sys.argv[1]), int(sys.argv[2]))
