@@ -1,6 +1,7 @@
 """Shared test configuration: hypothesis profiles, headless plotting, compiles for a cold cache."""
 
 import os
+import warnings
 
 import _warm_up
 import numpy as np
@@ -30,7 +31,10 @@ def rng():
 def pytest_collection_finish(session):
     """On a cold Numba cache, compile what the session needs alongside it (tests/_warm_up.py)."""
     if not session.config.option.collectonly:
-        _warm_up.start(session.items)
+        try:
+            _warm_up.start(session.items)
+        except Exception as exc:  # noqa: BLE001 - a helper's failure must not stop the tests (they compile)
+            warnings.warn(f"tests/_warm_up.py did not start: {type(exc).__name__}: {exc}", stacklevel=1)
 
 
 def pytest_sessionfinish(session):
