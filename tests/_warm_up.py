@@ -150,6 +150,7 @@ if __name__ == "__main__":  # python tests/_warm_up.py INDEX COUNT PID: compile 
 
     os.nice(10)  # the spare core's work: the tests' own process goes first
     sys.path.insert(0, str(Path(__file__).resolve().parent))
-    while int(sys.argv[3]) and _codegen.alive(int(sys.argv[3])):
+    deadline = time.monotonic() + 600.0  # (a stuck compile, or its pid taken by another process)
+    while int(sys.argv[3]) and _codegen.alive(int(sys.argv[3])) and time.monotonic() < deadline:
         time.sleep(0.5)
     _compile_share(int(sys.argv[1]), int(sys.argv[2]))
