@@ -5,8 +5,9 @@ disk with the generated source, see ``rectipose.rectify._codegen``), so the
 configurations are few and fixed: the benchmark's seated reach with a
 diagonal covariance; a 3-D chain with general axes, an offset, two
 constrained points and unequal variances; a planar arm with a correlated
-covariance (a dense factor). (The dense factor is the planar arm's: in the
-3-D chain's exact kernel it took its compile from one to three minutes.)
+covariance (a dense factor). (The dense factor is the planar arm's: on the
+3-D chain it made the exact kernel's source 257 KB instead of 157 KB, and
+its compile about twice as long.)
 """
 
 import hashlib
