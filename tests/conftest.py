@@ -1,7 +1,9 @@
-"""Shared test configuration: hypothesis profiles, headless plotting."""
+"""Shared test configuration: hypothesis profiles, headless plotting, compiles for a cold cache."""
 
 import os
+import warnings
 
+import _warm_up
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, settings
@@ -24,3 +26,16 @@ settings.load_profile("ci" if os.environ.get("CI") else "dev")
 def rng():
     """A seeded generator per test."""
     return np.random.default_rng(12345)
+
+
+def pytest_collection_finish(session):
+    """On a cold Numba cache, compile what the session needs alongside it (tests/_warm_up.py)."""
+    if not session.config.option.collectonly:
+        try:
+            _warm_up.start(session.items)
+        except Exception as exc:  # noqa: BLE001 - a helper's failure must not stop the tests (they compile)
+            warnings.warn(f"tests/_warm_up.py did not start: {type(exc).__name__}: {exc}", stacklevel=1)
+
+
+def pytest_sessionfinish(session):
+    _warm_up.stop()
