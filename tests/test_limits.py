@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 from _linkages import random_cov, random_linkage
-from hypothesis import given
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import minimize
 
@@ -104,6 +104,45 @@ def test_random_linkages_with_limits_match_multistart_slsqp(seed):
     ref = slsqp_reference(linkage, pred, target, cov, lower, upper, [pred, true])
     if ref is not None:
         assert float(res.distance) ** 2 <= ref.fun * (1 + 1e-6) + 1e-10
+
+
+def reachable_case(seed):
+    """A random 2-D or 3-D chain, a box around a posture within it (its target), and a prediction
+    anywhere (None for a chain with fewer coordinates than target rows)."""
+    rng = np.random.default_rng(seed)
+    linkage = random_linkage(rng, int(rng.choice([2, 3])))
+    if linkage.dof < linkage.dim:
+        return None
+    cov = random_cov(rng, linkage.dof, str(rng.choice(["diag", "full"])))
+    true = rng.uniform(-2.0, 2.0, linkage.dof)
+    width = rng.uniform(0.05, 1.5, linkage.dof)
+    lower = true - rng.uniform(0.0, 1.0, linkage.dof) * width
+    upper = true + rng.uniform(0.0, 1.0, linkage.dof) * width
+    pred = true + rng.uniform(0.1, 2.0) * rng.standard_normal(linkage.dof)
+    return linkage, pred, linkage.forward(true)[-1], cov, np.stack([lower, upper], 1)
+
+
+@settings(max_examples=20)
+@given(seed=seeds)
+# seeds whose closest approach from the prediction ends at a local minimum of the miss within the
+# limits (the earlier code flagged them "infeasible within limits")
+@example(seed=37)
+@example(seed=235)
+@example(seed=276)
+@example(seed=320)
+def test_targets_reachable_within_limits_are_never_flagged_infeasible(seed):
+    """A target that a posture within the limits reaches (by construction) is never reported
+    "infeasible within limits", by either method; where solved, within the limits and on target."""
+    case = reachable_case(seed)
+    if case is None:
+        return
+    linkage, pred, target, cov, lim = case
+    for method in ("paper", "exact"):
+        res = rectify(linkage, pred, target, cov, method=method, limits=lim)
+        assert res.status != "infeasible within limits", (method, float(res.residual))
+        assert np.all(res.theta >= lim[:, 0] - 1e-12) and np.all(res.theta <= lim[:, 1] + 1e-12)
+        if res.converged:
+            assert res.residual <= 1e-9 * linkage.scale
 
 
 @pytest.mark.parametrize("method", ["paper", "exact"])

@@ -6,7 +6,7 @@ References we did not write: the closed-form reach of a planar two-link arm
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import least_squares
 
@@ -43,6 +43,18 @@ def planar_target(l1, l2, u, phi):
     start=starts,
     method=st.sampled_from(["paper", "exact"]),
     limits=st.sampled_from([None, "half"]),
+)
+# the folded arm at its elbow limit, the hand on the shoulder: within the limits the miss grows
+# whichever way the arm moves from there (a local minimum), yet the target is reachable
+@example(lens=(1.0, 1.0), u=0.5, phi=0.0, start=(1.0, np.pi), method="paper", limits="half")
+@example(lens=(1.0, 1.0), u=0.5, phi=0.0, start=(1.0, np.pi), method="exact", limits="half")
+@example(
+    lens=(1.9469277894295758, 1.8573277929995093),
+    u=0.35,
+    phi=-1.24,
+    start=(0.2874486844739179, np.pi),
+    method="exact",
+    limits="half",
 )
 def test_planar_reachable_targets_are_solved_from_any_start(lens, u, phi, start, method, limits):
     """A target inside the annulus |l1-l2| <= r <= l1+l2 is solved from any start, straight and

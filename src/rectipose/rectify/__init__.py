@@ -22,7 +22,7 @@ from .fast import precompile, rectify_fast
 from .limits import solve_exact_bounded
 from .paper import solve_paper
 from .problem import Problem, function_problem, linkage_problem
-from .reach import closest_approach
+from .reach import closest_approach, closest_approach_within_limits
 from .result import (
     INFEASIBLE,
     INVALID_LENGTH,
@@ -123,9 +123,13 @@ def _solve(
     the chain's length) skip the method; they only get the closest approach.
     A posture the method did not solve gets the closest approach to its target
     (from the prediction, and from the method's last iterate where that is not
-    enough), all such postures of the batch at once. If no posture reaches the
+    enough), all such postures of the batch at once. Within limits, where
+    neither comes within reach, also from more starts (the box's centre, the
+    closest approach without the limits, points drawn within the limits:
+    :func:`.reach.closest_approach_within_limits`), since the miss within
+    limits has local minima besides the global one. If no posture reaches the
     target it is out of reach (infeasible within the limits): the closer of
-    the two postures is returned. If the target is reachable and the method
+    the method's last iterate and the closest approach is returned. If the target is reachable and the method
     stopped before its iteration limit, it runs again from the closest
     approach (a singular prediction, such as a straight arm, stops the method
     at its first step), and that result is kept if it solves the posture.
@@ -158,6 +162,16 @@ def _solve(
         closer = miss2 < approach_miss[again]
         approach[again[closer]], approach_miss[again[closer]] = th2[closer], miss2[closer]
     unreachable = approach_miss > problem.reach_tol[failed]
+    if bounds is not None:
+        # within limits the miss has local minima besides the global one (a folded arm at its elbow
+        # limit): before a row is declared infeasible, the closest approach from more starts
+        doubt = unreachable if certain is None else unreachable & ~certain[failed]
+        if doubt.any():
+            d = np.flatnonzero(doubt)
+            th3, miss3 = closest_approach_within_limits(problem, failed[d], lower, upper)
+            closer = miss3 < approach_miss[d]
+            approach[d[closer]], approach_miss[d[closer]] = th3[closer], miss3[closer]
+            unreachable = approach_miss > problem.reach_tol[failed]
     out_of_iterations = (state.status[failed] == NOT_CONVERGED) & (state.iterations[failed] >= max_iter)
     # Out of reach: return whichever posture came closest. Reachable but out of iterations: the
     # method's own last iterate. Reachable but the method broke down (singular step, non-finite

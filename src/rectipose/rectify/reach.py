@@ -34,6 +34,12 @@ gradient pushes outward (by more than rounding) is held there, its row of
 ``L`` zeroed for that step, and the step is clipped to the bounds; before a
 row stops with angles held, one step with them free. Within limits the miss
 can have several local minima: the result is the one this path reaches.
+:func:`closest_approach_within_limits` therefore runs it from several starts
+(the box's centre, the closest approach without the limits clipped to them,
+and points drawn within the box) before a target is declared out of reach
+within the limits: from a folded planar arm at its elbow limit, the hand at
+the shoulder, the miss grows whichever way the arm moves within the limits,
+though the target is reachable.
 Used to give an honest residual for targets out of reach (or out of reach
 within the limits), and a posture on the target where an iteration broke
 down.
@@ -237,3 +243,104 @@ def closest_approach(
         release[:] = retry
         active &= ~done & (f > goal)
     return theta, np.sqrt(2.0 * f)
+
+
+#: Starts drawn within the limits by :func:`closest_approach_within_limits` (beside the box's
+#: centre and the closest approach without the limits, clipped to them).
+N_DRAWN_STARTS = 6
+
+
+def limit_starts(
+    problem: Problem, rows: np.ndarray, lower: np.ndarray, upper: np.ndarray, n_drawn: int = N_DRAWN_STARTS
+) -> np.ndarray:
+    """Starts within the limits for the closest approach: the box's centre and drawn points.
+
+    Where both bounds of a coordinate are finite the centre is their midpoint
+    and the drawn points are uniform between them; where a side is infinite
+    the centre is the prediction clipped to the finite side, and an angle is
+    drawn within pi of it (a slide, in the length unit, stays at the centre).
+    Coordinates of zero variance keep their predicted value (the solvers never
+    move them), projected onto the limits. The points are drawn from a fixed
+    seed: the same rows give the same starts.
+
+    Parameters
+    ----------
+    problem : Problem
+    rows : ndarray of int, shape (n,)
+    lower, upper : ndarray, shape (dof,)
+        Joint limits (infinite entries allowed).
+    n_drawn : int, default N_DRAWN_STARTS
+        Drawn points per row.
+
+    Returns
+    -------
+    starts : ndarray, shape (1 + n_drawn, n, dof)
+        The centre first, within the limits.
+    """
+    pred = problem.theta0[rows]
+    both = np.isfinite(lower) & np.isfinite(upper)
+    centre = np.where(both, 0.5 * (np.where(both, lower, 0.0) + np.where(both, upper, 0.0)), pred)
+    centre = np.clip(centre, lower, upper)
+    span = np.full(problem.dof, np.pi)
+    if problem.slides is not None:
+        span[problem.slides] = 0.0
+    lo = np.where(np.isfinite(lower), lower, centre - span)
+    hi = np.where(np.isfinite(upper), upper, centre + span)
+    rng = np.random.default_rng(0)
+    drawn = lo + rng.random((n_drawn,) + centre.shape) * (hi - lo)
+    starts = np.concatenate([centre[None], drawn])
+    fac = problem.factor
+    if fac.shape[1] < problem.dof:  # only the covariance's range moves: keep the rest at the prediction
+        proj = fac @ np.linalg.pinv(fac)
+        starts = pred + (starts - pred) @ proj.T
+    return np.clip(starts, lower, upper)
+
+
+def closest_approach_within_limits(
+    problem: Problem,
+    rows: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    *,
+    max_iter: int = 200,
+    n_drawn: int = N_DRAWN_STARTS,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The best closest approach within the limits from several starts.
+
+    For rows about to be declared out of reach within the limits (the miss
+    within limits has local minima besides the global one): the closest
+    approach from the closest approach without the limits, clipped to them,
+    from the box's centre and from ``n_drawn`` points drawn within it
+    (:func:`limit_starts`), all rows and starts in one batch. Rows so flagged
+    are few: this costs ``n_drawn + 3`` closest approaches per row.
+
+    Parameters
+    ----------
+    problem : Problem
+    rows : ndarray of int, shape (n,)
+    lower, upper : ndarray, shape (dof,)
+    max_iter : int, default 200
+        Iteration limit of each closest approach.
+    n_drawn : int, default N_DRAWN_STARTS
+
+    Returns
+    -------
+    theta : ndarray, shape (n, dof)
+        The closest of the approaches, within the limits.
+    miss : ndarray, shape (n,)
+        Its distance from the target.
+    """
+    rows = np.asarray(rows)
+    n = rows.size
+    free, _ = closest_approach(problem, rows, max_iter=max_iter)
+    starts = np.concatenate(
+        [np.clip(free, lower, upper)[None], limit_starts(problem, rows, lower, upper, n_drawn)]
+    )
+    k = starts.shape[0]
+    theta, miss = closest_approach(
+        problem, np.tile(rows, k), lower, upper, start=starts.reshape(k * n, -1), max_iter=max_iter
+    )
+    miss = np.where(np.isfinite(miss), miss, np.inf).reshape(k, n)
+    best = np.argmin(miss, axis=0)
+    pick = best * n + np.arange(n)
+    return theta[pick], miss[best, np.arange(n)]
