@@ -6,6 +6,8 @@ from hypothesis import strategies as st
 from scipy.optimize import minimize
 
 from rectipose import covariance, models, rectify
+from rectipose.rectify.limits import solve_exact_bounded
+from rectipose.rectify.problem import linkage_problem
 
 seeds = st.integers(0, 2**32 - 1)
 REACH = models.seated_reach()
@@ -83,27 +85,75 @@ def test_exact_within_limits_is_feasible_and_optimal(rng):
     assert n_active >= 12  # the limits really were active
 
 
-@given(seed=seeds)
-def test_random_linkages_with_limits_match_multistart_slsqp(seed):
-    """Random chains, covariances and boxes around a reachable posture: exact <= SLSQP (bounds)."""
+def random_box_case(seed):
+    """A random 3-D chain (4 or more angles), covariance, box around a posture (the target's) and a
+    prediction near it; None for fewer angles."""
     rng = np.random.default_rng(seed)
     linkage = random_linkage(rng, 3, n_segments=int(rng.integers(2, 4)))
     if linkage.dof < 4:
-        return
+        return None
     cov = random_cov(rng, linkage.dof, str(rng.choice(["diag", "full"])))
     true = rng.uniform(-1.0, 1.0, size=linkage.dof)
     target = linkage.forward(true)[-1]
     pred = true + 0.3 * rng.standard_normal(linkage.dof)
     width = rng.uniform(0.05, 0.4, size=linkage.dof)
-    lower, upper = true - width, true + width
+    return linkage, pred, target, cov, true, true - width, true + width
+
+
+@given(seed=seeds)
+# SLSQP from the true posture finds a lower optimum on another piece of the feasible set within the
+# box (the arc through exact's optimum, a bound's vertex, is 0.008 rad long; SLSQP from the
+# prediction fails): the multistart comparison this test made failed with random seeds
+@example(seed=35535)
+# SLSQP from the prediction itself ends on another arc of the feasible set (0.0819 against 0.0837)
+@example(seed=502)
+# reachable, but flagged infeasible (a local minimum of the miss within the limits); from the
+# closest approach the solver then took a start with locks off their bounds as optimal
+@example(seed=414)
+def test_random_linkages_with_limits_reach_a_local_optimum(seed):
+    """Random chains, covariances and boxes around a reachable posture: exact with limits ends
+    within the bounds at a KKT point with right-signed bound multipliers that is a local minimum
+    (SLSQP with bounds, started next to it, finds nothing lower). The problem is not convex and its
+    feasible set within the box can have several pieces: from the same start SLSQP may end on
+    another piece, lower or higher (seeds 502, 35535), so its optimum is no bound on ours."""
+    case = random_box_case(seed)
+    if case is None:
+        return
+    linkage, pred, target, cov, _, lower, upper = case
     res = rectify(linkage, pred, target, cov, method="exact", limits=np.stack([lower, upper], 1))
     assert np.all(res.theta >= lower - 1e-12) and np.all(res.theta <= upper + 1e-12)
     if not res.converged:
-        assert res.status in ("singular", "not converged", "infeasible within limits")
+        # (the target is reachable within the box: never "infeasible within limits")
+        assert res.status in ("singular", "not converged"), res.status
         return
-    ref = slsqp_reference(linkage, pred, target, cov, lower, upper, [pred, true])
+    stat, signs_ok = kkt_with_bounds(linkage, res.theta, pred, target, cov, lower, upper)
+    assert stat < 1e-6 and signs_ok, (stat, signs_ok)
+    rng = np.random.default_rng(seed)
+    near = res.theta + 1e-3 * np.linalg.cholesky(cov) @ rng.standard_normal(linkage.dof)
+    ref = slsqp_reference(linkage, pred, target, cov, lower, upper, [near])
     if ref is not None:
         assert float(res.distance) ** 2 <= ref.fun * (1 + 1e-6) + 1e-10
+
+
+def test_exact_limits_from_a_start_off_the_locked_bounds():
+    """A start other than the projected prediction (as the rerun from a closest approach): angles
+    predicted beyond their limits start locked, but this start (on the target, within the limits)
+    is not at those bounds. It was taken as optimal for the working set and returned unchanged as
+    "ok" (distance^2 2347 against SLSQP's 472, the bounds it reported active not met)."""
+    lower, upper = REACH.limits[:, 0], REACH.limits[:, 1]
+    pred = TRUE + np.deg2rad([-20.0, 38.0, -30.0, 0.0, 0.0, 50.0, 0.0])  # four angles beyond limits
+    target = REACH.forward(TRUE)[-1]
+    problem, _, _ = linkage_problem(REACH, pred, target, COV)
+    state, act = solve_exact_bounded(problem, lower, upper, 100, start=TRUE[None])
+    theta = state.theta[0]
+    assert state.status[0] == "ok"
+    stat, signs_ok = kkt_with_bounds(REACH, theta, pred, target, COV, lower, upper)
+    assert stat < 1e-6 and signs_ok, (stat, signs_ok)
+    bound = np.where(act[0] < 0, lower, upper)
+    np.testing.assert_array_equal(theta[act[0] != 0], bound[act[0] != 0])
+    ref = slsqp_reference(REACH, pred, target, COV, lower, upper, [TRUE])
+    inv = np.linalg.inv(COV)
+    assert (theta - pred) @ inv @ (theta - pred) <= ref.fun * (1 + 1e-6)
 
 
 def reachable_case(seed):

@@ -154,8 +154,10 @@ def solve_exact_bounded(
     Each iteration takes the SQP step of :mod:`.exact` with the working set's
     angles held at their bounds. A step that would carry a free angle past a
     bound is cut at the bound (ratio test) and that angle joins the working
-    set. When the posture is optimal for its working set, the bound
-    multipliers are checked and the most wrong-signed angle is released.
+    set. When the posture is optimal for its working set (every locked angle
+    on its bound: a start other than the projected prediction may have one
+    inside), the bound multipliers are checked and the most wrong-signed
+    angle is released.
 
     Parameters
     ----------
@@ -235,7 +237,11 @@ def solve_exact_bounded(
         lam, nu = mult[:, :m], mult[:, m:]
         znorm = np.linalg.norm(zr, axis=1)
         stat = np.linalg.norm(zr + rmatvec(a, mult), axis=1)
-        optimal_w = (miss <= problem.tol[rows]) & (stat <= problem.kkt_tol * znorm)
+        # a locked angle off its bound (by more than the rounding of the whitened coordinates): a
+        # start other than the projected prediction, whose next step takes the lock onto its bound
+        off = np.where(ar < 0, th - lower, np.where(ar > 0, upper - th, 0.0))
+        on_bound = np.all(off <= 1e-10 * (1.0 + np.abs(th)), axis=1)
+        optimal_w = (miss <= problem.tol[rows]) & (stat <= problem.kkt_tol * znorm) & on_bound
         wrong = np.where(ar < 0, nu, np.where(ar > 0, -nu, -np.inf)) - 1e-9 * znorm[:, None]
         wrong_any = np.max(wrong, axis=1) > 0
         done = optimal_w & ~wrong_any
