@@ -195,6 +195,23 @@ def test_targets_reachable_within_limits_are_never_flagged_infeasible(seed):
             assert res.residual <= 1e-9 * linkage.scale
 
 
+def test_exact_limits_release_without_cycling():
+    """Seed 414 of the random boxes, started from the true posture: a lock whose QP multiplier had
+    the wrong sign was released, the new step carried the angle straight out of its bound, the
+    ratio test cut the step to nothing and locked it again, and so on until the row stalled ("not
+    converged"). Now it stays locked for that step: the optimum SLSQP finds (0.6545)."""
+    linkage, pred, target, cov, true, lower, upper = random_box_case(414)
+    problem, _, _ = linkage_problem(linkage, pred, target, cov)
+    state, _ = solve_exact_bounded(problem, lower, upper, 100, start=true[None])
+    assert state.status[0] == "ok", state.status
+    theta = state.theta[0]
+    stat, signs_ok = kkt_with_bounds(linkage, theta, pred, target, cov, lower, upper)
+    assert stat < 1e-6 and signs_ok
+    ref = slsqp_reference(linkage, pred, target, cov, lower, upper, [true])
+    inv = np.linalg.inv(cov)
+    assert (theta - pred) @ inv @ (theta - pred) <= ref.fun * (1 + 1e-6)
+
+
 @pytest.mark.parametrize("method", ["paper", "exact"])
 def test_inactive_limits_change_nothing(rng, method):
     """Bounds far from the solution: identical to the unbounded method."""

@@ -158,6 +158,9 @@ def solve_exact_bounded(
     on its bound: a start other than the projected prediction may have one
     inside), the bound multipliers are checked and the most wrong-signed
     angle is released.
+    The step releases a lock whose QP multiplier has the wrong sign, unless
+    the released step would carry that angle out of its bound (where the
+    ratio test would cut it to nothing and lock it again, a cycle).
 
     Parameters
     ----------
@@ -264,6 +267,7 @@ def solve_exact_bounded(
         dz = np.zeros((n, rank))
         lam_new = np.zeros((n, m))
         todo = np.arange(n)
+        locked = ar.copy()
         for _ in range(dof + 1):
             dz[todo], lam_new[todo], nu_t = _working_set_step(
                 hz[todo], g[todo], fac, ar[todo], th[todo], lower, upper, c[todo], zr[todo]
@@ -275,6 +279,28 @@ def solve_exact_bounded(
                 break
             ar[todo[pulls], np.argmax(wrong_t[pulls], axis=1)] = 0
             todo = todo[pulls]
+        # away from the working set's optimum a QP multiplier's sign does not say where an angle goes
+        # once free: a released angle that the new step carries out of its bound (which the ratio test
+        # would cut to nothing and lock again, the next step release again: a cycle) is locked again,
+        # and the step recomputed, until no released angle leaves its bound
+        released = (locked != 0) & (ar == 0)
+        todo = np.flatnonzero(np.any(released, axis=1))
+        for _ in range(dof):
+            if todo.size == 0:
+                break
+            move = dz[todo] @ fac.T
+            tiny = 1e-12 * np.linalg.norm(move, axis=1, keepdims=True)
+            side = locked[todo]
+            back = released[todo] & np.where(side < 0, move < -tiny, move > tiny)
+            again = np.any(back, axis=1)
+            todo, back = todo[again], back[again]
+            if todo.size == 0:
+                break
+            ar[todo] = np.where(back, locked[todo], ar[todo])
+            released[todo] &= ~back
+            dz[todo], lam_new[todo], _ = _working_set_step(
+                hz[todo], g[todo], fac, ar[todo], th[todo], lower, upper, c[todo], zr[todo]
+            )
         mu_r = np.maximum(mu[rows], 2.0 * np.linalg.norm(lam_new, axis=1))
         slope = np.einsum("nr,nr->n", zr, dz) - mu_r * miss
         gn = ~np.isfinite(slope) | (slope >= 0)
