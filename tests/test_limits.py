@@ -212,6 +212,19 @@ def test_exact_limits_release_without_cycling():
     assert (theta - pred) @ inv @ (theta - pred) <= ref.fun * (1 + 1e-6)
 
 
+@pytest.mark.parametrize("seed", [471, 504, 538])
+def test_exact_limits_converge_after_a_restoration(seed):
+    """Random boxes whose exact solve stalled where the linearised constraint and the bounds were
+    incompatible: after the feasibility restoration the penalty weight grown far off held every
+    step to ~1e-4 of its length, and the row ran out of iterations ("not converged"). With the
+    penalty rebuilt at the restored posture: solved, at a KKT point within the bounds."""
+    linkage, pred, target, cov, _, lower, upper = random_box_case(seed)
+    res = rectify(linkage, pred, target, cov, method="exact", limits=np.stack([lower, upper], 1))
+    assert res.status == "ok", res.status
+    stat, signs_ok = kkt_with_bounds(linkage, res.theta, pred, target, cov, lower, upper)
+    assert stat < 1e-6 and signs_ok
+
+
 @pytest.mark.parametrize("method", ["paper", "exact"])
 def test_inactive_limits_change_nothing(rng, method):
     """Bounds far from the solution: identical to the unbounded method."""

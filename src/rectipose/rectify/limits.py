@@ -161,6 +161,9 @@ def solve_exact_bounded(
     The step releases a lock whose QP multiplier has the wrong sign, unless
     the released step would carry that angle out of its bound (where the
     ratio test would cut it to nothing and lock it again, a cycle).
+    Where the linearised constraint and the bounds are incompatible (the row
+    stalls), feasibility is restored by the closest approach from there and
+    the iteration starts afresh, its penalty weight included.
 
     Parameters
     ----------
@@ -218,6 +221,9 @@ def solve_exact_bounded(
             act[rr] = 0
             stall[rr] = 0
             restored[rr] += 1
+            # a fresh start: the penalty is rebuilt from the multipliers there (one grown far off,
+            # where the linearisation failed, held every step from the restored posture to ~1e-4)
+            mu[rr] = 0.0
             zr[restore], ar[restore] = z[rr], 0
             th[restore] = theta_of(z[rr], rr)
             c[restore], jac_r = problem.evaluate(th[restore], rr)
