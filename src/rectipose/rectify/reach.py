@@ -311,8 +311,11 @@ def closest_approach_within_limits(
     within limits has local minima besides the global one): the closest
     approach from the closest approach without the limits, clipped to them,
     from the box's centre and from ``n_drawn`` points drawn within it
-    (:func:`limit_starts`), all rows and starts in one batch. Rows so flagged
-    are few: this costs ``n_drawn + 3`` closest approaches per row.
+    (:func:`limit_starts`), all rows and starts of a stage in one batch: the
+    drawn points only for rows that the centre and the approach without
+    limits leave out of reach. A row out of reach within the limits costs
+    ``n_drawn + 3`` closest approaches (motions, whose stacked problems make
+    each approach dear, feel it most); rows so flagged are few.
 
     Parameters
     ----------
@@ -333,14 +336,29 @@ def closest_approach_within_limits(
     rows = np.asarray(rows)
     n = rows.size
     free, _ = closest_approach(problem, rows, max_iter=max_iter)
-    starts = np.concatenate(
-        [np.clip(free, lower, upper)[None], limit_starts(problem, rows, lower, upper, n_drawn)]
-    )
-    k = starts.shape[0]
-    theta, miss = closest_approach(
-        problem, np.tile(rows, k), lower, upper, start=starts.reshape(k * n, -1), max_iter=max_iter
-    )
-    miss = np.where(np.isfinite(miss), miss, np.inf).reshape(k, n)
-    best = np.argmin(miss, axis=0)
-    pick = best * n + np.arange(n)
-    return theta[pick], miss[best, np.arange(n)]
+    drawn = limit_starts(problem, rows, lower, upper, n_drawn)
+    # the centre and the approach without limits first; the drawn points only for rows still missing
+    stages = [np.stack([np.clip(free, lower, upper), drawn[0]]), drawn[1:]]
+    theta = np.clip(free, lower, upper)
+    miss = np.full(n, np.inf)
+    todo = np.arange(n)
+    for starts in stages:
+        if todo.size == 0 or starts.shape[0] == 0:
+            break
+        k, m = starts.shape[0], todo.size
+        th, ms = closest_approach(
+            problem,
+            np.tile(rows[todo], k),
+            lower,
+            upper,
+            start=starts[:, todo].reshape(k * m, -1),
+            max_iter=max_iter,
+        )
+        ms = np.where(np.isfinite(ms), ms, np.inf).reshape(k, m)
+        best = np.argmin(ms, axis=0)
+        closest = ms[best, np.arange(m)]
+        better = closest < miss[todo]
+        theta[todo[better]] = th.reshape(k, m, -1)[best[better], np.flatnonzero(better)]
+        miss[todo[better]] = closest[better]
+        todo = todo[miss[todo] > problem.reach_tol[rows[todo]]]
+    return theta, miss
