@@ -300,6 +300,37 @@ def test_limits_at_every_frame_exact_matches_slsqp_with_bounds(rng):
     assert paper.converged and np.all(paper.theta[:, 0] <= upper0 + 1e-12)
 
 
+def test_infeasible_frame_is_searched_once_as_frames_join(monkeypatch):
+    """A motion with a frame target beyond the elbow limit (reachable without it), whose propagated
+    correction carries other frames past the limits, so that they join the solved frames: the
+    motion is "infeasible within limits", and the search for a closest approach from more starts
+    (dear on a stacked problem: four 20-frame seated-reach motions, one infeasible, spent 4 of their
+    5 minutes there, in every round of the frames' active set) ran once, on the first round's frames."""
+    import importlib
+
+    package = importlib.import_module("rectipose.rectify")
+    searched = []
+    original = package.closest_approach_within_limits
+
+    def spy(problem, rows, *args, **kwargs):
+        searched.append(problem.dof)
+        return original(problem, rows, *args, **kwargs)
+
+    monkeypatch.setattr(package, "closest_approach_within_limits", spy)
+    arm = rectipose.models.planar_arm([300.0, 250.0])
+    n_frames = 12
+    s = np.linspace(0.0, 1.0, n_frames)
+    true = np.stack([0.3 + 0.4 * s, 1.0 + 0.3 * s], 1)
+    pred = np.tile([0.5, 1.38], (n_frames, 1))  # the elbow just inside its upper limit, 1.4
+    limits = np.array([[0.0, 1.0], [0.9, 1.4]])
+    targets = {2: arm.forward(true[2])[-1], 9: arm.forward(np.array([0.5, 2.5]))[-1]}
+    k = time_kernel(np.arange(n_frames), 4.0, nugget=1e-6)
+    res = rectipose.rectify_motion(arm, pred, targets, 0.01 * np.eye(2), time_cov=k, limits=limits)
+    assert res.status == "infeasible within limits"
+    assert np.all(res.theta >= limits[:, 0] - 1e-12) and np.all(res.theta <= limits[:, 1] + 1e-12)
+    assert searched == [2 * arm.dof]  # the two constrained frames, once
+
+
 def test_smooth_kernel_keeps_motion_smooth_where_frame_by_frame_jumps():
     # measure: RMS second difference over frames and angles (second_difference)
     arm = rectipose.models.seated_reach()
@@ -461,8 +492,8 @@ def test_ill_conditioned_prior_never_reports_out_of_reach(monkeypatch):
 
     real = rect._solve
 
-    def missing(problem, method, max_iter, bounds=None):  # the closest approach failing to reach
-        state, at_limit = real(problem, method, max_iter, bounds)
+    def missing(problem, method, max_iter, bounds=None, **kwargs):  # the closest approach failing to reach
+        state, at_limit = real(problem, method, max_iter, bounds, **kwargs)
         state.converged[:] = False
         state.status[:] = "out of reach"
         return state, at_limit

@@ -115,7 +115,12 @@ def _run(
 
 
 def _solve(
-    problem: Problem, method: str, max_iter: int, bounds: tuple[np.ndarray, np.ndarray] | None = None
+    problem: Problem,
+    method: str,
+    max_iter: int,
+    bounds: tuple[np.ndarray, np.ndarray] | None = None,
+    *,
+    searched: np.ndarray | None = None,
 ) -> tuple[SolverState, np.ndarray | None]:
     """Run a solver, then give every unsolved posture an honest closest approach and reason.
 
@@ -135,7 +140,10 @@ def _solve(
     at its first step), and that result is kept if it solves the posture.
     The status follows the final posture: ``"ok"`` where the method's own
     criteria hold there (the miss within ``tol``; for the exact method also
-    stationarity), otherwise the method's reason.
+    stationarity), otherwise the method's reason. ``searched (N,)`` marks rows
+    whose target that search from more starts found out of reach within these
+    limits already (in an earlier round of :func:`rectify_motion`'s active set
+    of frames, whose added frames carry no constraint): it is not repeated.
     """
     lower, upper = bounds or (None, None)
     certain = problem.out_of_reach
@@ -166,6 +174,8 @@ def _solve(
         # within limits the miss has local minima besides the global one (a folded arm at its elbow
         # limit): before a row is declared infeasible, the closest approach from more starts
         doubt = unreachable if certain is None else unreachable & ~certain[failed]
+        if searched is not None:
+            doubt &= ~searched[failed]
         if doubt.any():
             d = np.flatnonzero(doubt)
             th3, miss3 = closest_approach_within_limits(problem, failed[d], lower, upper)

@@ -789,6 +789,7 @@ def rectify_motion(
         valid &= p.valid
     frames = constrained
     warned = False
+    searched = np.zeros(n, dtype=bool)  # motions found infeasible within the limits: not searched again
     while True:
         problem = stacked_problem(problems, theta0, frames, prior, valid, batch)
         cond = prior_condition(prior, frames)
@@ -809,7 +810,8 @@ def rectify_motion(
             unsolved = ~valid & (state.status != INVALID_LENGTH)  # NaN at another frame
             state.status[unsolved], state.converged[unsolved] = MISSING, False
         else:
-            state, at_limit = _solve(problem, method, max_iter, sb)
+            state, at_limit = _solve(problem, method, max_iter, sb, searched=searched)
+            searched |= state.status == INFEASIBLE
         delta = np.where(valid[:, None], state.theta - problem.theta0, 0.0)
         out = theta0 + propagate(prior, frames, delta)
         if bounds is None:
