@@ -134,10 +134,11 @@ def _solve(
     :func:`.reach.closest_approach_within_limits`), since the miss within
     limits has local minima besides the global one. If no posture reaches the
     target it is out of reach (infeasible within the limits): the closer of
-    the method's last iterate and the closest approach is returned. If the target is reachable and the method
-    stopped before its iteration limit, it runs again from the closest
-    approach (a singular prediction, such as a straight arm, stops the method
-    at its first step), and that result is kept if it solves the posture.
+    the method's last iterate and the closest approach is returned. If the
+    target is reachable and the method stopped before its iteration limit, it
+    runs again from the closest approach (a singular prediction, such as a
+    straight arm, stops the method at its first step), and that result is
+    kept if it solves the posture.
     The status follows the final posture: ``"ok"`` where the method's own
     criteria hold there (the miss within ``tol``; for the exact method also
     stationarity), otherwise the method's reason. ``searched (N,)`` marks rows
