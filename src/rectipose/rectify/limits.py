@@ -154,8 +154,16 @@ def solve_exact_bounded(
     Each iteration takes the SQP step of :mod:`.exact` with the working set's
     angles held at their bounds. A step that would carry a free angle past a
     bound is cut at the bound (ratio test) and that angle joins the working
-    set. When the posture is optimal for its working set, the bound
-    multipliers are checked and the most wrong-signed angle is released.
+    set. When the posture is optimal for its working set (every locked angle
+    on its bound: a start other than the projected prediction may have one
+    inside), the bound multipliers are checked and the most wrong-signed
+    angle is released.
+    The step releases a lock whose QP multiplier has the wrong sign, unless
+    the released step would carry that angle out of its bound (where the
+    ratio test would cut it to nothing and lock it again, a cycle).
+    Where the linearised constraint and the bounds are incompatible (the row
+    stalls), feasibility is restored by the closest approach from there and
+    the iteration starts afresh, its penalty weight included.
 
     Parameters
     ----------
@@ -213,6 +221,9 @@ def solve_exact_bounded(
             act[rr] = 0
             stall[rr] = 0
             restored[rr] += 1
+            # a fresh start: the penalty is rebuilt from the multipliers there (one grown far off,
+            # where the linearisation failed, held every step from the restored posture to ~1e-4)
+            mu[rr] = 0.0
             zr[restore], ar[restore] = z[rr], 0
             th[restore] = theta_of(z[rr], rr)
             c[restore], jac_r = problem.evaluate(th[restore], rr)
@@ -235,7 +246,11 @@ def solve_exact_bounded(
         lam, nu = mult[:, :m], mult[:, m:]
         znorm = np.linalg.norm(zr, axis=1)
         stat = np.linalg.norm(zr + rmatvec(a, mult), axis=1)
-        optimal_w = (miss <= problem.tol[rows]) & (stat <= problem.kkt_tol * znorm)
+        # a locked angle off its bound (by more than the rounding of the whitened coordinates): a
+        # start other than the projected prediction, whose next step takes the lock onto its bound
+        off = np.where(ar < 0, th - lower, np.where(ar > 0, upper - th, 0.0))
+        on_bound = np.all(off <= 1e-10 * (1.0 + np.abs(th)), axis=1)
+        optimal_w = (miss <= problem.tol[rows]) & (stat <= problem.kkt_tol * znorm) & on_bound
         wrong = np.where(ar < 0, nu, np.where(ar > 0, -nu, -np.inf)) - 1e-9 * znorm[:, None]
         wrong_any = np.max(wrong, axis=1) > 0
         done = optimal_w & ~wrong_any
@@ -258,6 +273,7 @@ def solve_exact_bounded(
         dz = np.zeros((n, rank))
         lam_new = np.zeros((n, m))
         todo = np.arange(n)
+        locked = ar.copy()
         for _ in range(dof + 1):
             dz[todo], lam_new[todo], nu_t = _working_set_step(
                 hz[todo], g[todo], fac, ar[todo], th[todo], lower, upper, c[todo], zr[todo]
@@ -269,6 +285,28 @@ def solve_exact_bounded(
                 break
             ar[todo[pulls], np.argmax(wrong_t[pulls], axis=1)] = 0
             todo = todo[pulls]
+        # away from the working set's optimum a QP multiplier's sign does not say where an angle goes
+        # once free: a released angle that the new step carries out of its bound (which the ratio test
+        # would cut to nothing and lock again, the next step release again: a cycle) is locked again,
+        # and the step recomputed, until no released angle leaves its bound
+        released = (locked != 0) & (ar == 0)
+        todo = np.flatnonzero(np.any(released, axis=1))
+        for _ in range(dof):
+            if todo.size == 0:
+                break
+            move = dz[todo] @ fac.T
+            tiny = 1e-12 * np.linalg.norm(move, axis=1, keepdims=True)
+            side = locked[todo]
+            back = released[todo] & np.where(side < 0, move < -tiny, move > tiny)
+            again = np.any(back, axis=1)
+            todo, back = todo[again], back[again]
+            if todo.size == 0:
+                break
+            ar[todo] = np.where(back, locked[todo], ar[todo])
+            released[todo] &= ~back
+            dz[todo], lam_new[todo], _ = _working_set_step(
+                hz[todo], g[todo], fac, ar[todo], th[todo], lower, upper, c[todo], zr[todo]
+            )
         mu_r = np.maximum(mu[rows], 2.0 * np.linalg.norm(lam_new, axis=1))
         slope = np.einsum("nr,nr->n", zr, dz) - mu_r * miss
         gn = ~np.isfinite(slope) | (slope >= 0)
