@@ -188,7 +188,7 @@ def solve_exact_bounded(
     rank = fac.shape[1]
     m = problem.n_rows
     dof = problem.dof
-    white = np.linalg.pinv(fac)
+    white = problem.white
     first = project(problem, lower, upper) if start is None else np.clip(start, lower, upper)
     z = np.nan_to_num((first - problem.theta0) @ white.T)
     act = _initial_working_set(problem, first, lower, upper, np.flatnonzero(solving))

@@ -291,7 +291,7 @@ def limit_starts(
     starts = np.concatenate([centre[None], drawn])
     fac = problem.factor
     if fac.shape[1] < problem.dof:  # only the covariance's range moves: keep the rest at the prediction
-        proj = fac @ np.linalg.pinv(fac)
+        proj = fac @ problem.white
         starts = pred + (starts - pred) @ proj.T
     return np.clip(starts, lower, upper)
 
