@@ -15,6 +15,17 @@ too; huge or non-finite angles use ``math.sin``/``math.cos`` instead. After
 every update the postures still iterating are moved to the front of the block
 (``_compact``), so the loops only run over them.
 
+Rows as views. A loop over a block reads row ``q`` through a view,
+``Xq = X[q * BLOCK :]`` then ``Xq[b]``, never as ``X[q * BLOCK + b]``. Numba
+wraps negative indices around (``i < 0`` means ``i + len``), and where LLVM
+cannot prove an offset non-negative (one computed from a linkage array or
+from a loop variable times a runtime size) it keeps that test per element,
+which turns the loop's contiguous loads and stores into gathers and
+scatters. ``b`` runs from 0, so ``Xq[b]`` needs no test. The arithmetic is
+the same either way, bit for bit; the views made the exact method's dense
+steps 3 to 8 times faster (``_reduced``: 105 to 18 us a posture on the
+56-coordinate body).
+
 Memory. A kernel call allocates one workspace of a few hundred kilobytes
 and carves the block's arrays from it, each starting on a 4 KiB boundary
 plus a cache-line offset of its own: arrays whose addresses agree in the
@@ -228,18 +239,23 @@ def _sincos_block(n, dof, TH, S, C):
 def _turn_columns(n, R, S, C, sk, sg, u, v):
     """``R <- R @ rot``: columns ``u' = c u + s v``, ``v' = c v - s u`` (``u``, ``v`` literal)."""
     B = BLOCK
+    Sk = S[sk:]
+    Ck = C[sk:]
+    R0u, R0v = R[u * B :], R[v * B :]
+    R1u, R1v = R[(3 + u) * B :], R[(3 + v) * B :]
+    R2u, R2v = R[(6 + u) * B :], R[(6 + v) * B :]
     for b in range(n):
-        s = sg * S[sk + b]
-        c = C[sk + b]
-        x0, y0 = R[u * B + b], R[v * B + b]
-        x1, y1 = R[(3 + u) * B + b], R[(3 + v) * B + b]
-        x2, y2 = R[(6 + u) * B + b], R[(6 + v) * B + b]
-        R[u * B + b] = c * x0 + s * y0
-        R[v * B + b] = c * y0 - s * x0
-        R[(3 + u) * B + b] = c * x1 + s * y1
-        R[(3 + v) * B + b] = c * y1 - s * x1
-        R[(6 + u) * B + b] = c * x2 + s * y2
-        R[(6 + v) * B + b] = c * y2 - s * x2
+        s = sg * Sk[b]
+        c = Ck[b]
+        x0, y0 = R0u[b], R0v[b]
+        x1, y1 = R1u[b], R1v[b]
+        x2, y2 = R2u[b], R2v[b]
+        R0u[b] = c * x0 + s * y0
+        R0v[b] = c * y0 - s * x0
+        R1u[b] = c * x1 + s * y1
+        R1v[b] = c * y1 - s * x1
+        R2u[b] = c * x2 + s * y2
+        R2v[b] = c * y2 - s * x2
 
 
 @njit(inline="always", cache=_CACHE, fastmath=_FM)
@@ -247,8 +263,10 @@ def _copy_frame(n, SRC, so, DST, do):
     """``DST[do : do + 9 rows] = SRC[so : so + 9 rows]`` (a frame of 9 rows of ``BLOCK``)."""
     B = BLOCK
     for x in range(9):
+        Sx = SRC[so + x * B :]
+        Dx = DST[do + x * B :]
         for b in range(n):
-            DST[do + x * B + b] = SRC[so + x * B + b]
+            Dx[b] = Sx[b]
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
@@ -288,14 +306,19 @@ def _forward(
     dof = axis_code.shape[0]
     _sincos_block(n, dof, TH, S, C)
     B = BLOCK
+    R0, R1, R2 = R[0:], R[B:], R[2 * B :]
+    R3, R4, R5 = R[3 * B :], R[4 * B :], R[5 * B :]
+    R6, R7, R8 = R[6 * B :], R[7 * B :], R[8 * B :]
     for x in range(9):
         v = root[x // 3, x % 3]
+        Rx = R[x * B :]
         for b in range(n):
-            R[x * B + b] = v
+            Rx[b] = v
     for x in range(3):
         v = root[3, x]
+        Px = P[x * B :]
         for b in range(n):
-            P[x * B + b] = v
+            Px[b] = v
     for i in range(n_seg_used):
         load = tree[i, 1]
         if load >= 0:
@@ -303,56 +326,71 @@ def _forward(
         elif load == -2:
             for x in range(9):
                 v = root[x // 3, x % 3]
+                Rx = R[x * B :]
                 for b in range(n):
-                    R[x * B + b] = v
+                    Rx[b] = v
         if has_offset[i]:
             o00, o01, o02 = offsets[i, 0, 0], offsets[i, 0, 1], offsets[i, 0, 2]
             o10, o11, o12 = offsets[i, 1, 0], offsets[i, 1, 1], offsets[i, 1, 2]
             o20, o21, o22 = offsets[i, 2, 0], offsets[i, 2, 1], offsets[i, 2, 2]
             for b in range(n):
-                a0, a1, a2 = R[0 * B + b], R[1 * B + b], R[2 * B + b]
-                b0, b1, b2 = R[3 * B + b], R[4 * B + b], R[5 * B + b]
-                c0, c1, c2 = R[6 * B + b], R[7 * B + b], R[8 * B + b]
-                R[0 * B + b] = a0 * o00 + a1 * o10 + a2 * o20
-                R[1 * B + b] = a0 * o01 + a1 * o11 + a2 * o21
-                R[2 * B + b] = a0 * o02 + a1 * o12 + a2 * o22
-                R[3 * B + b] = b0 * o00 + b1 * o10 + b2 * o20
-                R[4 * B + b] = b0 * o01 + b1 * o11 + b2 * o21
-                R[5 * B + b] = b0 * o02 + b1 * o12 + b2 * o22
-                R[6 * B + b] = c0 * o00 + c1 * o10 + c2 * o20
-                R[7 * B + b] = c0 * o01 + c1 * o11 + c2 * o21
-                R[8 * B + b] = c0 * o02 + c1 * o12 + c2 * o22
+                a0, a1, a2 = R0[b], R1[b], R2[b]
+                b0, b1, b2 = R3[b], R4[b], R5[b]
+                c0, c1, c2 = R6[b], R7[b], R8[b]
+                R0[b] = a0 * o00 + a1 * o10 + a2 * o20
+                R1[b] = a0 * o01 + a1 * o11 + a2 * o21
+                R2[b] = a0 * o02 + a1 * o12 + a2 * o22
+                R3[b] = b0 * o00 + b1 * o10 + b2 * o20
+                R4[b] = b0 * o01 + b1 * o11 + b2 * o21
+                R5[b] = b0 * o02 + b1 * o12 + b2 * o22
+                R6[b] = c0 * o00 + c1 * o10 + c2 * o20
+                R7[b] = c0 * o01 + c1 * o11 + c2 * o21
+                R8[b] = c0 * o02 + c1 * o12 + c2 * o22
         p0 = 3 * tree[i, 0] * B
         for k in range(seg_start[i], seg_start[i + 1]):
             code = axis_code[k]
             sk = k * B
-            wk = 3 * k * B
+            Wx = W[3 * k * B :]
+            Wy = W[(3 * k + 1) * B :]
+            Wz = W[(3 * k + 2) * B :]
             if want_axes or slide[k] != 0:
                 if code < 6:
                     col = code % 3
                     sg = 1.0 if code < 3 else -1.0
+                    Ra = R[col * B :]
+                    Rb = R[(3 + col) * B :]
+                    Rc = R[(6 + col) * B :]
                     for b in range(n):
-                        W[wk + b] = sg * R[col * B + b]
-                        W[wk + B + b] = sg * R[(3 + col) * B + b]
-                        W[wk + 2 * B + b] = sg * R[(6 + col) * B + b]
+                        Wx[b] = sg * Ra[b]
+                        Wy[b] = sg * Rb[b]
+                        Wz[b] = sg * Rc[b]
                 else:
                     a0, a1, a2 = axes[k, 0], axes[k, 1], axes[k, 2]
                     for x in range(3):
-                        o = 3 * x * B
+                        Wo = W[(3 * k + x) * B :]
+                        Ra = R[3 * x * B :]
+                        Rb = R[(3 * x + 1) * B :]
+                        Rc = R[(3 * x + 2) * B :]
                         for b in range(n):
-                            W[wk + x * B + b] = R[o + b] * a0 + R[o + B + b] * a1 + R[o + 2 * B + b] * a2
+                            Wo[b] = Ra[b] * a0 + Rb[b] * a1 + Rc[b] * a2
             if slide[k] != 0:
                 # the joint origin moves along the slide's world axis (kinematics.chain's order)
                 q = 3 * tree[i, 3] * B
+                THk = TH[sk:]
                 for x in range(3):
+                    Qx = P[q + x * B :]
+                    P0x = P[p0 + x * B :]
+                    Wo = W[(3 * k + x) * B :]
                     for b in range(n):
-                        P[q + x * B + b] = P[p0 + x * B + b] + TH[sk + b] * W[wk + x * B + b]
+                        Qx[b] = P0x[b] + THk[b] * Wo[b]
                 p0 = q
             elif code == 6:
                 x, y, z = axes[k, 0], axes[k, 1], axes[k, 2]
+                Sk = S[sk:]
+                Ck = C[sk:]
                 for b in range(n):
-                    s = S[sk + b]
-                    c = C[sk + b]
+                    s = Sk[b]
+                    c = Ck[b]
                     t = 1.0 - c
                     m00 = c + t * x * x
                     m01 = -s * z + t * x * y
@@ -363,18 +401,18 @@ def _forward(
                     m20 = -s * y + t * z * x
                     m21 = s * x + t * z * y
                     m22 = c + t * z * z
-                    a0, a1, a2 = R[0 * B + b], R[1 * B + b], R[2 * B + b]
-                    b0, b1, b2 = R[3 * B + b], R[4 * B + b], R[5 * B + b]
-                    c0, c1, c2 = R[6 * B + b], R[7 * B + b], R[8 * B + b]
-                    R[0 * B + b] = a0 * m00 + a1 * m10 + a2 * m20
-                    R[1 * B + b] = a0 * m01 + a1 * m11 + a2 * m21
-                    R[2 * B + b] = a0 * m02 + a1 * m12 + a2 * m22
-                    R[3 * B + b] = b0 * m00 + b1 * m10 + b2 * m20
-                    R[4 * B + b] = b0 * m01 + b1 * m11 + b2 * m21
-                    R[5 * B + b] = b0 * m02 + b1 * m12 + b2 * m22
-                    R[6 * B + b] = c0 * m00 + c1 * m10 + c2 * m20
-                    R[7 * B + b] = c0 * m01 + c1 * m11 + c2 * m21
-                    R[8 * B + b] = c0 * m02 + c1 * m12 + c2 * m22
+                    a0, a1, a2 = R0[b], R1[b], R2[b]
+                    b0, b1, b2 = R3[b], R4[b], R5[b]
+                    c0, c1, c2 = R6[b], R7[b], R8[b]
+                    R0[b] = a0 * m00 + a1 * m10 + a2 * m20
+                    R1[b] = a0 * m01 + a1 * m11 + a2 * m21
+                    R2[b] = a0 * m02 + a1 * m12 + a2 * m22
+                    R3[b] = b0 * m00 + b1 * m10 + b2 * m20
+                    R4[b] = b0 * m01 + b1 * m11 + b2 * m21
+                    R5[b] = b0 * m02 + b1 * m12 + b2 * m22
+                    R6[b] = c0 * m00 + c1 * m10 + c2 * m20
+                    R7[b] = c0 * m01 + c1 * m11 + c2 * m21
+                    R8[b] = c0 * m02 + c1 * m12 + c2 * m22
             else:
                 # rotation about a coordinate axis: two columns of R turn; -axis flips the sine
                 sg = 1.0 if code < 3 else -1.0
@@ -386,15 +424,14 @@ def _forward(
                 else:
                     _turn_columns(n, R, S, C, sk, sg, 0, 1)
         d0, d1, d2 = directions[i, 0], directions[i, 1], directions[i, 2]
-        p1 = 3 * (i + 1) * B
-        lo = i * B
+        P0x, P0y, P0z = P[p0:], P[p0 + B :], P[p0 + 2 * B :]
+        P1x, P1y, P1z = P[3 * (i + 1) * B :], P[(3 * (i + 1) + 1) * B :], P[(3 * (i + 1) + 2) * B :]
+        LNi = LN[i * B :]
         for b in range(n):
-            ln = LN[lo + b]
-            P[p1 + b] = P[p0 + b] + ln * (R[0 * B + b] * d0 + R[1 * B + b] * d1 + R[2 * B + b] * d2)
-            P[p1 + B + b] = P[p0 + B + b] + ln * (R[3 * B + b] * d0 + R[4 * B + b] * d1 + R[5 * B + b] * d2)
-            P[p1 + 2 * B + b] = P[p0 + 2 * B + b] + ln * (
-                R[6 * B + b] * d0 + R[7 * B + b] * d1 + R[8 * B + b] * d2
-            )
+            ln = LNi[b]
+            P1x[b] = P0x[b] + ln * (R0[b] * d0 + R1[b] * d1 + R2[b] * d2)
+            P1y[b] = P0y[b] + ln * (R3[b] * d0 + R4[b] * d1 + R5[b] * d2)
+            P1z[b] = P0z[b] + ln * (R6[b] * d0 + R7[b] * d1 + R8[b] * d2)
         save = tree[i, 2]
         if save >= 0:
             _copy_frame(n, R, 0, F, 9 * save * B)
@@ -413,34 +450,40 @@ def _point_jacobians(n, P, W, lever, slide, moves, point_idx, J3):
     dof = lever.shape[0]
     for q in range(point_idx.shape[0]):
         j = point_idx[q]
-        pj = 3 * j * B
+        Px = P[3 * j * B :]
+        Py = P[(3 * j + 1) * B :]
+        Pz = P[(3 * j + 2) * B :]
         for k in range(dof):
-            jx = (q * dof + k) * 3 * B
-            jy = jx + B
-            jz = jx + 2 * B
-            wk = 3 * k * B
+            Jx = J3[(q * dof + k) * 3 * B :]
+            Jy = J3[((q * dof + k) * 3 + 1) * B :]
+            Jz = J3[((q * dof + k) * 3 + 2) * B :]
+            Wx = W[3 * k * B :]
+            Wy = W[(3 * k + 1) * B :]
+            Wz = W[(3 * k + 2) * B :]
             if moves[j, k] == 0:
                 for b in range(n):
-                    J3[jx + b] = 0.0
-                    J3[jy + b] = 0.0
-                    J3[jz + b] = 0.0
+                    Jx[b] = 0.0
+                    Jy[b] = 0.0
+                    Jz[b] = 0.0
             elif slide[k] != 0:
                 for b in range(n):
-                    J3[jx + b] = W[wk + b]
-                    J3[jy + b] = W[wk + B + b]
-                    J3[jz + b] = W[wk + 2 * B + b]
+                    Jx[b] = Wx[b]
+                    Jy[b] = Wy[b]
+                    Jz[b] = Wz[b]
             else:
-                pk = 3 * lever[k] * B
+                Ox = P[3 * lever[k] * B :]
+                Oy = P[(3 * lever[k] + 1) * B :]
+                Oz = P[(3 * lever[k] + 2) * B :]
                 for b in range(n):
-                    lx = P[pj + b] - P[pk + b]
-                    ly = P[pj + B + b] - P[pk + B + b]
-                    lz = P[pj + 2 * B + b] - P[pk + 2 * B + b]
-                    wx = W[wk + b]
-                    wy = W[wk + B + b]
-                    wz = W[wk + 2 * B + b]
-                    J3[jx + b] = wy * lz - wz * ly
-                    J3[jy + b] = wz * lx - wx * lz
-                    J3[jz + b] = wx * ly - wy * lx
+                    lx = Px[b] - Ox[b]
+                    ly = Py[b] - Oy[b]
+                    lz = Pz[b] - Oz[b]
+                    wx = Wx[b]
+                    wy = Wy[b]
+                    wz = Wz[b]
+                    Jx[b] = wy * lz - wz * ly
+                    Jy[b] = wz * lx - wx * lz
+                    Jz[b] = wx * ly - wy * lx
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
@@ -454,11 +497,12 @@ def _constraint(n, P, TG, point_idx, rows, CC, MISS):
     for b in range(n):
         MISS[b] = 0.0
     for r in range(rows.shape[0]):
-        pj = (3 * point_idx[rows[r, 0]] + rows[r, 1]) * B
-        o = r * B
+        Pr = P[(3 * point_idx[rows[r, 0]] + rows[r, 1]) * B :]
+        Tr = TG[r * B :]
+        Cr = CC[r * B :]
         for b in range(n):
-            v = P[pj + b] - TG[o + b]
-            CC[o + b] = v
+            v = Pr[b] - Tr[b]
+            Cr[b] = v
             MISS[b] += v * v
     for b in range(n):
         MISS[b] = math.sqrt(MISS[b])
@@ -485,29 +529,31 @@ def _cholesky(n, m, A, L, OK, shift, ACC):
     """
     B = BLOCK
     for j in range(m):
-        dj = (j * m + j) * B
+        Ajj = A[(j * m + j) * B :]
         for b in range(n):
-            ACC[b] = A[dj + b] - shift[b]
+            ACC[b] = Ajj[b] - shift[b]
         for k in range(j):
-            jk = (j * m + k) * B
+            Ljk = L[(j * m + k) * B :]
             for b in range(n):
-                ACC[b] -= L[jk + b] * L[jk + b]
+                ACC[b] -= Ljk[b] * Ljk[b]
+        Ljj = L[(j * m + j) * B :]
         for b in range(n):
             d = ACC[b]
             good = d > 0.0
             OK[b] = OK[b] if good else 0.0
-            L[dj + b] = 1.0 / math.sqrt(d if good else 1.0)
+            Ljj[b] = 1.0 / math.sqrt(d if good else 1.0)
         for i in range(j + 1, m):
-            ij = (i * m + j) * B
+            Aij = A[(i * m + j) * B :]
             for b in range(n):
-                ACC[b] = A[ij + b]
+                ACC[b] = Aij[b]
             for k in range(j):
-                ik = (i * m + k) * B
-                jk = (j * m + k) * B
+                Lik = L[(i * m + k) * B :]
+                Ljk = L[(j * m + k) * B :]
                 for b in range(n):
-                    ACC[b] -= L[ik + b] * L[jk + b]
+                    ACC[b] -= Lik[b] * Ljk[b]
+            Lij = L[(i * m + j) * B :]
             for b in range(n):
-                L[ij + b] = ACC[b] * L[dj + b]
+                Lij[b] = ACC[b] * Ljj[b]
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
@@ -540,15 +586,17 @@ def _forward_subst(n, m, L, Y, off, ACC):
     """Solve ``L y = Y`` in place (``Y[off + i * BLOCK + b]``, ``L`` lower; ``ACC`` scratch)."""
     B = BLOCK
     for i in range(m):
+        Yi = Y[off + i * B :]
         for b in range(n):
-            ACC[b] = Y[off + i * B + b]
+            ACC[b] = Yi[b]
         for k in range(i):
-            ik = (i * m + k) * B
+            Lik = L[(i * m + k) * B :]
+            Yk = Y[off + k * B :]
             for b in range(n):
-                ACC[b] -= L[ik + b] * Y[off + k * B + b]
-        ii = (i * m + i) * B
+                ACC[b] -= Lik[b] * Yk[b]
+        Lii = L[(i * m + i) * B :]
         for b in range(n):
-            Y[off + i * B + b] = ACC[b] * L[ii + b]
+            Yi[b] = ACC[b] * Lii[b]
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
@@ -556,15 +604,17 @@ def _back_subst(n, m, L, Y, off, ACC):
     """Solve ``L^T y = Y`` in place (``ACC`` scratch)."""
     B = BLOCK
     for i in range(m - 1, -1, -1):
+        Yi = Y[off + i * B :]
         for b in range(n):
-            ACC[b] = Y[off + i * B + b]
+            ACC[b] = Yi[b]
         for k in range(i + 1, m):
-            ki = (k * m + i) * B
+            Lki = L[(k * m + i) * B :]
+            Yk = Y[off + k * B :]
             for b in range(n):
-                ACC[b] -= L[ki + b] * Y[off + k * B + b]
-        ii = (i * m + i) * B
+                ACC[b] -= Lki[b] * Yk[b]
+        Lii = L[(i * m + i) * B :]
         for b in range(n):
-            Y[off + i * B + b] = ACC[b] * L[ii + b]
+            Yi[b] = ACC[b] * Lii[b]
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
@@ -882,24 +932,26 @@ def _weighted_rows(n, m, dof, J3, cov, diag, JS):
     """``JS[(k * m + r) * BLOCK + b] = (J Sigma)[r, k]`` for one point (``m = dim`` rows of ``J3``)."""
     B = BLOCK
     for k in range(dof):
-        o = k * m * B
         if diag:
             v = cov[k, k]
-            j = k * 3 * B
             for r in range(m):
+                JSr = JS[(k * m + r) * B :]
+                Jr = J3[(k * 3 + r) * B :]
                 for b in range(n):
-                    JS[o + r * B + b] = J3[j + r * B + b] * v
+                    JSr[b] = Jr[b] * v
         else:
             for r in range(m):
+                JSr = JS[(k * m + r) * B :]
                 for b in range(n):
-                    JS[o + r * B + b] = 0.0
+                    JSr[b] = 0.0
             for ll in range(dof):
                 v = cov[ll, k]
                 if v != 0.0:
-                    j = ll * 3 * B
                     for r in range(m):
+                        JSr = JS[(k * m + r) * B :]
+                        Jr = J3[(ll * 3 + r) * B :]
                         for b in range(n):
-                            JS[o + r * B + b] += J3[j + r * B + b] * v
+                            JSr[b] += Jr[b] * v
 
 
 @njit(inline="always", cache=_CACHE, fastmath=_FM)
@@ -1034,36 +1086,38 @@ def _paper_step_general(
     for r in range(m):
         jr = point_idx[rows[r, 0]]
         for k in range(dof):
-            o = (r * dof + k) * B
+            JSo = JS[(r * dof + k) * B :]
             for b in range(n):
-                JS[o + b] = 0.0
+                JSo[b] = 0.0
             for ll in range(dof):
                 v = cov[ll, k]
                 if v != 0.0 and moves[jr, ll] != 0:
-                    jl = _row_jac(r, ll, rows, dof)
+                    Jl = J3[_row_jac(r, ll, rows, dof) :]
                     for b in range(n):
-                        JS[o + b] += J3[jl + b] * v
+                        JSo[b] += Jl[b] * v
     for r in range(m):
         for s in range(r + 1):
             js_ = point_idx[rows[s, 0]]
-            o = (r * m + s) * B
+            GRo = GR[(r * m + s) * B :]
             for b in range(n):
-                GR[o + b] = 0.0
+                GRo[b] = 0.0
             for k in range(dof):
                 if moves[js_, k] == 0:
                     continue
-                js = (r * dof + k) * B
-                jk = _row_jac(s, k, rows, dof)
+                JSk = JS[(r * dof + k) * B :]
+                Jk = J3[_row_jac(s, k, rows, dof) :]
                 for b in range(n):
-                    GR[o + b] += JS[js + b] * J3[jk + b]
+                    GRo[b] += JSk[b] * Jk[b]
     for b in range(n):
         OK[b] = 1.0
         D[b] = 0.0
     _cholesky(n, m, GR, GL, OK, D, ACC)
     _rcond_bound(n, m, GR, GL, OK, RB)
     for r in range(m):
+        Yr = Y[r * B :]
+        Cr = CC[r * B :]
         for b in range(n):
-            Y[r * B + b] = -CC[r * B + b]
+            Yr[b] = -Cr[b]
     _chol_solve(n, m, GL, Y, ACC)
     for b in range(n):
         act = ST[b] == ACTIVE
@@ -1072,15 +1126,16 @@ def _paper_step_general(
         OK[b] = 1.0 if go else 0.0
         IT[b] += 1.0 if go else 0.0
     for k in range(dof):
-        o = k * B
         for b in range(n):
             D[b] = 0.0
         for r in range(m):
-            js = (r * dof + k) * B
+            JSk = JS[(r * dof + k) * B :]
+            Yr = Y[r * B :]
             for b in range(n):
-                D[b] += JS[js + b] * Y[r * B + b]
+                D[b] += JSk[b] * Yr[b]
+        THk = TH[k * B :]
         for b in range(n):
-            TH[o + b] += D[b] if OK[b] > 0.5 else 0.0
+            THk[b] += D[b] if OK[b] > 0.5 else 0.0
 
 
 # ---------------------------------------------------------------------------- the paper's iteration
@@ -1323,17 +1378,18 @@ def _theta_of(n, dof, TH0, Z, l_row, l_col, l_val, TH):
     e = 0
     ne = l_row.shape[0]
     for k in range(dof):
-        o = k * B
+        THk = TH[k * B :]
         for b in range(n):
-            TH[o + b] = 0.0
+            THk[b] = 0.0
         while e < ne and l_row[e] == k:
             v = l_val[e]
-            z = l_col[e] * B
+            Zs = Z[l_col[e] * B :]
             for b in range(n):
-                TH[o + b] += v * Z[z + b]
+                THk[b] += v * Zs[b]
             e += 1
+        TH0k = TH0[k * B :]
         for b in range(n):
-            TH[o + b] = TH0[o + b] + TH[o + b]
+            THk[b] = TH0k[b] + THk[b]
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
@@ -1344,25 +1400,25 @@ def _whiten(n, m, dof, rank, rows, point_idx, moves, J3, l_row, l_col, l_val, l_
         for r in range(m):
             for s in range(rank):
                 v = l_val[s]
-                o = (r * rank + s) * B
-                j = _row_jac(r, l_row[s], rows, dof)
+                Go = G[(r * rank + s) * B :]
+                Jj = J3[_row_jac(r, l_row[s], rows, dof) :]
                 for b in range(n):
-                    G[o + b] = J3[j + b] * v
+                    Go[b] = Jj[b] * v
         return
     for r in range(m):
         jr = point_idx[rows[r, 0]]
         for s in range(rank):
-            o = (r * rank + s) * B
+            Go = G[(r * rank + s) * B :]
             for b in range(n):
-                G[o + b] = 0.0
+                Go[b] = 0.0
         for e in range(l_row.shape[0]):
             if moves[jr, l_row[e]] == 0:
                 continue  # a zero Jacobian entry
             v = l_val[e]
-            o = (r * rank + l_col[e]) * B
-            j = _row_jac(r, l_row[e], rows, dof)
+            Go = G[(r * rank + l_col[e]) * B :]
+            Jj = J3[_row_jac(r, l_row[e], rows, dof) :]
             for b in range(n):
-                G[o + b] += J3[j + b] * v
+                Go[b] += Jj[b] * v
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
@@ -1371,14 +1427,14 @@ def _gram(n, m, rank, G, GR):
     B = BLOCK
     for r in range(m):
         for s in range(r + 1):
-            o = (r * m + s) * B
+            GRo = GR[(r * m + s) * B :]
             for b in range(n):
-                GR[o + b] = 0.0
+                GRo[b] = 0.0
             for t in range(rank):
-                gr = (r * rank + t) * B
-                gs = (s * rank + t) * B
+                Gr = G[(r * rank + t) * B :]
+                Gs = G[(s * rank + t) * B :]
                 for b in range(n):
-                    GR[o + b] += G[gr + b] * G[gs + b]
+                    GRo[b] += Gr[b] * Gs[b]
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
@@ -1434,61 +1490,63 @@ def _hessian(n, dof, dim, point_idx, rows, slide, moves, W, J3, LAM, L3, AX, H):
     for its unconstrained axes.
     """
     B = BLOCK
+    Lx = L3[0:]
+    Ly = L3[B:]
+    Lz = L3[2 * B :]
     for q in range(point_idx.shape[0]):
         j = point_idx[q]
         for x in range(3):
+            Lq = L3[x * B :]
             for b in range(n):
-                L3[x * B + b] = 0.0
+                Lq[b] = 0.0
         for r in range(rows.shape[0]):
             if rows[r, 0] == q:
-                x = rows[r, 1]
+                Lq = L3[rows[r, 1] * B :]
+                Lr = LAM[r * B :]
                 for b in range(n):
-                    L3[x * B + b] = LAM[r * B + b]
-        lx = 0
-        ly = B
-        lz = 2 * B
+                    Lq[b] = Lr[b]
         for k in range(dof):
-            wk = 3 * k * B
-            a = 3 * k * B
+            Wx = W[3 * k * B :]
+            Wy = W[(3 * k + 1) * B :]
+            Wz = W[(3 * k + 2) * B :]
+            Ax = AX[3 * k * B :]
+            Ay = AX[(3 * k + 1) * B :]
+            Az = AX[(3 * k + 2) * B :]
             if dim == 3:
                 for b in range(n):
-                    AX[a + b] = L3[ly + b] * W[wk + 2 * B + b] - L3[lz + b] * W[wk + B + b]
-                    AX[a + B + b] = L3[lz + b] * W[wk + b] - L3[lx + b] * W[wk + 2 * B + b]
-                    AX[a + 2 * B + b] = L3[lx + b] * W[wk + B + b] - L3[ly + b] * W[wk + b]
+                    Ax[b] = Ly[b] * Wz[b] - Lz[b] * Wy[b]
+                    Ay[b] = Lz[b] * Wx[b] - Lx[b] * Wz[b]
+                    Az[b] = Lx[b] * Wy[b] - Ly[b] * Wx[b]
             else:
                 for b in range(n):
-                    AX[a + b] = L3[ly + b] * W[wk + 2 * B + b]
-                    AX[a + B + b] = -L3[lx + b] * W[wk + 2 * B + b]
-                    AX[a + 2 * B + b] = L3[lx + b] * W[wk + B + b] - L3[ly + b] * W[wk + b]
+                    Ax[b] = Ly[b] * Wz[b]
+                    Ay[b] = -Lx[b] * Wz[b]
+                    Az[b] = Lx[b] * Wy[b] - Ly[b] * Wx[b]
         for k in range(dof):
-            a = 3 * k * B
+            Ax = AX[3 * k * B :]
+            Ay = AX[(3 * k + 1) * B :]
+            Az = AX[(3 * k + 2) * B :]
             turns = moves[j, k] != 0 and slide[k] == 0
             for ll in range(k, dof):
-                o = (k * dof + ll) * B
-                jl = (q * dof + ll) * 3 * B
+                Ho = H[(k * dof + ll) * B :]
+                Jx = J3[(q * dof + ll) * 3 * B :]
+                Jy = J3[((q * dof + ll) * 3 + 1) * B :]
+                Jz = J3[((q * dof + ll) * 3 + 2) * B :]
                 if q == 0 and not (turns and moves[j, ll] != 0):
                     for b in range(n):
-                        H[o + b] = 0.0
+                        Ho[b] = 0.0
                 elif q == 0:
                     for b in range(n):
-                        H[o + b] = (
-                            AX[a + b] * J3[jl + b]
-                            + AX[a + B + b] * J3[jl + B + b]
-                            + AX[a + 2 * B + b] * J3[jl + 2 * B + b]
-                        )
+                        Ho[b] = Ax[b] * Jx[b] + Ay[b] * Jy[b] + Az[b] * Jz[b]
                 elif turns and moves[j, ll] != 0:
                     for b in range(n):
-                        H[o + b] += (
-                            AX[a + b] * J3[jl + b]
-                            + AX[a + B + b] * J3[jl + B + b]
-                            + AX[a + 2 * B + b] * J3[jl + 2 * B + b]
-                        )
+                        Ho[b] += Ax[b] * Jx[b] + Ay[b] * Jy[b] + Az[b] * Jz[b]
     for k in range(dof):
         for ll in range(k):
-            o = (k * dof + ll) * B
-            t = (ll * dof + k) * B
+            Ho = H[(k * dof + ll) * B :]
+            Ht = H[(ll * dof + k) * B :]
             for b in range(n):
-                H[o + b] = H[t + b]
+                Ho[b] = Ht[b]
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
@@ -1506,44 +1564,43 @@ def _lagrangian_hessian(n, dof, rank, H, coupled, l_row, l_col, l_val, l_diag, T
             kr = l_row[r]
             vr = l_val[r]
             for s2 in range(r + 1):
-                ks = l_row[s2]
                 v = vr * l_val[s2]
-                o = (r * rank + s2) * B
-                h = (kr * dof + ks) * B
+                Ho = HZ[(r * rank + s2) * B :]
+                Hk = H[(kr * dof + l_row[s2]) * B :]
                 for b in range(n):
-                    HZ[o + b] = v * H[h + b]
-            o = (r * rank + r) * B
+                    Ho[b] = v * Hk[b]
+            Ho = HZ[(r * rank + r) * B :]
             for b in range(n):
-                HZ[o + b] = 1.0 + HZ[o + b]
+                Ho[b] = 1.0 + Ho[b]
         for r in range(rank):
             for s2 in range(r):
-                o = (s2 * rank + r) * B
-                t = (r * rank + s2) * B
+                Ho = HZ[(s2 * rank + r) * B :]
+                Ht = HZ[(r * rank + s2) * B :]
                 for b in range(n):
-                    HZ[o + b] = HZ[t + b]
+                    Ho[b] = Ht[b]
         return
     # T = H L (dof x rank); a coordinate that moves no constrained point has a zero row of H
     for k in range(dof):
         for s in range(rank):
-            o = (k * rank + s) * B
+            To = T[(k * rank + s) * B :]
             for b in range(n):
-                T[o + b] = 0.0
+                To[b] = 0.0
         if coupled[k, k] == 0:
             continue
         for e in range(l_row.shape[0]):
             if coupled[k, l_row[e]] == 0:
                 continue  # a zero entry of H
             v = l_val[e]
-            o = (k * rank + l_col[e]) * B
-            h = (k * dof + l_row[e]) * B
+            To = T[(k * rank + l_col[e]) * B :]
+            Hk = H[(k * dof + l_row[e]) * B :]
             for b in range(n):
-                T[o + b] += H[h + b] * v
+                To[b] += Hk[b] * v
     # the lower triangle of L^T T, mirrored (HZ is symmetric: half the products)
     for r in range(rank):
         for s in range(r + 1):
-            o = (r * rank + s) * B
+            Ho = HZ[(r * rank + s) * B :]
             for b in range(n):
-                HZ[o + b] = 0.0
+                Ho[b] = 0.0
     for e in range(l_row.shape[0]):
         v = l_val[e]
         r = l_col[e]
@@ -1551,19 +1608,19 @@ def _lagrangian_hessian(n, dof, rank, H, coupled, l_row, l_col, l_val, l_diag, T
         if coupled[k, k] == 0:
             continue  # a zero row of T
         for s in range(r + 1):
-            o = (r * rank + s) * B
-            t = (k * rank + s) * B
+            Ho = HZ[(r * rank + s) * B :]
+            Tk = T[(k * rank + s) * B :]
             for b in range(n):
-                HZ[o + b] += v * T[t + b]
+                Ho[b] += v * Tk[b]
     for r in range(rank):
-        o = (r * rank + r) * B
+        Ho = HZ[(r * rank + r) * B :]
         for b in range(n):
-            HZ[o + b] = 1.0 + HZ[o + b]
+            Ho[b] = 1.0 + Ho[b]
         for s2 in range(r):
-            o = (s2 * rank + r) * B
-            t = (r * rank + s2) * B
+            Ho = HZ[(s2 * rank + r) * B :]
+            Ht = HZ[(r * rank + s2) * B :]
             for b in range(n):
-                HZ[o + b] = HZ[t + b]
+                Ho[b] = Ht[b]
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
@@ -1577,57 +1634,57 @@ def _null_basis(n, m, rank, G, A, V, HB, Q2):
     B = BLOCK
     for i in range(rank):
         for j in range(m):
-            a = (i * m + j) * B
-            g = (j * rank + i) * B
+            Aij = A[(i * m + j) * B :]
+            Gji = G[(j * rank + i) * B :]
             for b in range(n):
-                A[a + b] = G[g + b]
+                Aij[b] = Gji[b]
     for j in range(m):
         # v = x - alpha e_j with alpha = -sign(x_j) |x|
+        HBj = HB[j * B :]
         for b in range(n):
-            HB[j * B + b] = 0.0
+            HBj[b] = 0.0
         for i in range(j, rank):
-            a = (i * m + j) * B
+            Aij = A[(i * m + j) * B :]
             for b in range(n):
-                HB[j * B + b] += A[a + b] * A[a + b]
-        jj = (j * m + j) * B
+                HBj[b] += Aij[b] * Aij[b]
         for i in range(rank):
-            v = (j * rank + i) * B
-            a = (i * m + j) * B
+            Vi = V[(j * rank + i) * B :]
+            Aij = A[(i * m + j) * B :]
             if i < j:
                 for b in range(n):
-                    V[v + b] = 0.0
+                    Vi[b] = 0.0
             elif i == j:
                 for b in range(n):
-                    sigma = math.sqrt(HB[j * B + b])
-                    x = A[jj + b]
+                    sigma = math.sqrt(HBj[b])
+                    x = Aij[b]
                     alpha = -sigma if x >= 0.0 else sigma
-                    V[v + b] = x - alpha
+                    Vi[b] = x - alpha
             else:
                 for b in range(n):
-                    V[v + b] = A[a + b]
+                    Vi[b] = Aij[b]
         for b in range(n):
-            HB[j * B + b] = 0.0
+            HBj[b] = 0.0
         for i in range(j, rank):
-            v = (j * rank + i) * B
+            Vi = V[(j * rank + i) * B :]
             for b in range(n):
-                HB[j * B + b] += V[v + b] * V[v + b]
+                HBj[b] += Vi[b] * Vi[b]
         for b in range(n):
-            vv = HB[j * B + b]
-            HB[j * B + b] = 2.0 / vv if vv > 0.0 else 0.0
+            vv = HBj[b]
+            HBj[b] = 2.0 / vv if vv > 0.0 else 0.0
         # apply to the remaining columns of A
         for c in range(j + 1, m):
             for b in range(n):
                 Q2[b] = 0.0
             for i in range(j, rank):
-                v = (j * rank + i) * B
-                a = (i * m + c) * B
+                Vi = V[(j * rank + i) * B :]
+                Aic = A[(i * m + c) * B :]
                 for b in range(n):
-                    Q2[b] += V[v + b] * A[a + b]
+                    Q2[b] += Vi[b] * Aic[b]
             for i in range(j, rank):
-                v = (j * rank + i) * B
-                a = (i * m + c) * B
+                Vi = V[(j * rank + i) * B :]
+                Aic = A[(i * m + c) * B :]
                 for b in range(n):
-                    A[a + b] -= HB[j * B + b] * Q2[b] * V[v + b]
+                    Aic[b] -= HBj[b] * Q2[b] * Vi[b]
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
@@ -1647,56 +1704,60 @@ def _reduced(n, m, rank, nn, HZ, V, HB, M, P, RR, ACC):
     for i in range(rank):
         for k in range(i + 1):
             o = (i * rank + k) * B
+            Mo = M[o:]
+            Ho = HZ[o:]
             for b in range(n):
-                M[o + b] = HZ[o + b]
+                Mo[b] = Ho[b]
     for j in range(m):
         for i in range(j, rank):
-            o = i * B
+            Pi = P[i * B :]
             for b in range(n):
-                P[o + b] = 0.0
+                Pi[b] = 0.0
         for i in range(j, rank):
-            pi = i * B
-            vi = (j * rank + i) * B
+            Pi = P[i * B :]
+            Vi = V[(j * rank + i) * B :]
             for k in range(j, i):
-                h = (i * rank + k) * B
-                vk = (j * rank + k) * B
-                pk = k * B
+                Mik = M[(i * rank + k) * B :]
+                Vk = V[(j * rank + k) * B :]
+                Pk = P[k * B :]
                 for b in range(n):
-                    mik = M[h + b]
-                    P[pi + b] += mik * V[vk + b]
-                    P[pk + b] += mik * V[vi + b]
-            h = (i * rank + i) * B
+                    mik = Mik[b]
+                    Pi[b] += mik * Vk[b]
+                    Pk[b] += mik * Vi[b]
+            Mii = M[(i * rank + i) * B :]
             for b in range(n):
-                P[pi + b] += M[h + b] * V[vi + b]
+                Pi[b] += Mii[b] * Vi[b]
         for b in range(n):
             ACC[b] = 0.0
         for i in range(j, rank):
-            v = (j * rank + i) * B
+            Vi = V[(j * rank + i) * B :]
+            Pi = P[i * B :]
             for b in range(n):
-                ACC[b] += V[v + b] * P[i * B + b]
+                ACC[b] += Vi[b] * Pi[b]
+        HBj = HB[j * B :]
         for b in range(n):
-            beta = HB[j * B + b]
+            beta = HBj[b]
             ACC[b] = 0.5 * beta * beta * ACC[b]
         for i in range(j, rank):
-            o = i * B
-            v = (j * rank + i) * B
+            Pi = P[i * B :]
+            Vi = V[(j * rank + i) * B :]
             for b in range(n):
-                P[o + b] = HB[j * B + b] * P[o + b] - ACC[b] * V[v + b]
+                Pi[b] = HBj[b] * Pi[b] - ACC[b] * Vi[b]
         for i in range(j, rank):
-            vi = (j * rank + i) * B
-            wi = i * B
+            Vi = V[(j * rank + i) * B :]
+            Wi = P[i * B :]
             for k in range(j, i + 1):
-                h = (i * rank + k) * B
-                vk = (j * rank + k) * B
-                wk = k * B
+                Mik = M[(i * rank + k) * B :]
+                Vk = V[(j * rank + k) * B :]
+                Wk = P[k * B :]
                 for b in range(n):
-                    M[h + b] -= V[vi + b] * P[wk + b] + P[wi + b] * V[vk + b]
+                    Mik[b] -= Vi[b] * Wk[b] + Wi[b] * Vk[b]
     for c1 in range(nn):
         for c2 in range(c1 + 1):
-            o = (c1 * nn + c2) * B
-            h = ((m + c1) * rank + (m + c2)) * B
+            Ro = RR[(c1 * nn + c2) * B :]
+            Mo = M[((m + c1) * rank + (m + c2)) * B :]
             for b in range(n):
-                RR[o + b] = M[h + b]
+                Ro[b] = Mo[b]
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
@@ -1706,15 +1767,18 @@ def _reflect(n, rank, j, V, HB, X, ACC):
     for b in range(n):
         ACC[b] = 0.0
     for i in range(j, rank):
-        v = (j * rank + i) * B
+        Vi = V[(j * rank + i) * B :]
+        Xi = X[i * B :]
         for b in range(n):
-            ACC[b] += V[v + b] * X[i * B + b]
+            ACC[b] += Vi[b] * Xi[b]
+    HBj = HB[j * B :]
     for b in range(n):
-        ACC[b] = HB[j * B + b] * ACC[b]
+        ACC[b] = HBj[b] * ACC[b]
     for i in range(j, rank):
-        v = (j * rank + i) * B
+        Vi = V[(j * rank + i) * B :]
+        Xi = X[i * B :]
         for b in range(n):
-            X[i * B + b] -= ACC[b] * V[v + b]
+            Xi[b] -= ACC[b] * Vi[b]
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
