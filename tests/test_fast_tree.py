@@ -200,3 +200,41 @@ def test_whole_body_both_hands_and_feet(rng, method, full):
     target["left_heel"] = {"y": pts[:, body.point_names.index("left_heel"), 1]}
     got, ref = both(body, theta, target, cov, method=method)
     assert_same(got, ref, body)
+
+
+@given(seed=st.integers(0, 2**32 - 1), kind=st.sampled_from(["diag", "full"]), singular=st.booleans())
+def test_the_exact_kernels_marginal_factor_is_the_conditional_mean(seed, kind, singular):
+    """Coordinates that move no constrained point follow the others at their conditional mean.
+
+    Checked against the conditional-mean formula solved directly (``np.linalg.lstsq``), not
+    through the factor: ``F A^T`` is the marginal covariance, the dropped coordinates' rows are
+    the regression on the moving ones, and the rank is the marginal's.
+    """
+    from rectipose.rectify import fast
+
+    rng = np.random.default_rng(seed)
+    dof = int(rng.integers(3, 9))
+    cov = random_cov(rng, dof, kind)
+    if singular:
+        cov[0, :] = cov[:, 0] = 0.0  # a coordinate with zero variance
+    moving = rng.random(dof) < 0.6
+    moving[int(rng.integers(dof))] = True
+    moving[int(rng.integers(dof))] = False
+    entry = fast._covariance(cov, dof)
+    a, f = np.flatnonzero(moving), np.flatnonzero(~moving)
+    unit = entry.cov
+    sub = unit[np.ix_(a, a)]
+    expected = np.linalg.matrix_rank(sub, tol=1e-9)
+    rank, (rows, cols, vals), one_per_column = fast._marginal_factor(entry, moving, 0)
+    if expected == 0:  # nothing free among the moving coordinates: the full factor
+        assert rank == entry.factor.shape[1]
+        return
+    fac = np.zeros((dof, rank))
+    fac[rows, cols] = vals
+    assert rank == expected
+    np.testing.assert_allclose(fac[a] @ fac[a].T, sub, atol=1e-12)
+    regression = np.linalg.lstsq(sub, unit[np.ix_(a, f)], rcond=1e-12)[0].T  # S_FA S_AA^+
+    np.testing.assert_allclose(fac[f], regression @ fac[a], atol=1e-10)
+    assert one_per_column == (kind == "diag")
+    # as many rows as the marginal's rank or more: the full factor is kept
+    assert fast._marginal_factor(entry, moving, rank)[0] == entry.factor.shape[1]

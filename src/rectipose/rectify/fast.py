@@ -354,6 +354,7 @@ class _Covariance(NamedTuple):
     factor_nonzeros: tuple[np.ndarray, np.ndarray, np.ndarray]
     white_nonzeros: tuple[np.ndarray, np.ndarray, np.ndarray]
     inv_sd: float  # 1 / sqrt(scale): the kernels' distance back on the covariance's own scale
+    marginal: dict  # the exact kernel's factor for each set of coordinates that move constrained points
 
 
 def _nonzeros(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -386,6 +387,7 @@ def _covariance(cov: Any, dof: int) -> _Covariance:
         factor_nonzeros=_nonzeros(fac),
         white_nonzeros=_nonzeros(white),
         inv_sd=1.0 / math.sqrt(scale),
+        marginal={},
     )
     if len(_covariances) >= _MAX_COVARIANCES:
         _covariances.pop(next(iter(_covariances)))
@@ -726,9 +728,45 @@ def _kernel_args(kernels: Any, prep: _Prepared, method: str, dim: int, max_iter:
     tol_user = -1.0 if tol is None else float(tol)
     if method == "paper":
         return kernels.paper_rows, (tol_user, RELATIVE_TOL) + shared
-    cov = prep.cov
-    middle = (tol_user, RELATIVE_TOL, KKT_TOL, cov.factor.shape[1], *cov.factor_nonzeros, cov.factor_diagonal)
+    moving = desc.moves[prep.point_idx].any(axis=0)
+    rank, nonzeros, diagonal = _marginal_factor(prep.cov, moving, len(prep.rows))
+    middle = (tol_user, RELATIVE_TOL, KKT_TOL, rank, *nonzeros, diagonal)
     return kernels.exact_rows, middle + shared
+
+
+def _marginal_factor(cov: _Covariance, moving: np.ndarray, m: int) -> tuple[int, tuple, bool]:
+    """The exact kernel's covariance factor: rank, nonzeros (sorted by row), one nonzero per column.
+
+    The coordinates that move no constrained point (``moving`` False: a head,
+    toes, fingers beyond the targets) do not enter the constraints, so at the
+    optimum they sit at their conditional mean given the others,
+    ``theta_F = theta~_F + S_FA S_AA^+ (theta_A - theta~_A)``, and the distance
+    is the marginal one of ``theta_A``. The kernel then works in the
+    ``rank(S_AA)`` whitened coordinates of that marginal, with the factor
+    ``S[:, A] S_AA^+ L_A`` (``L_A`` the factor of ``S_AA``): the same optimum,
+    the same path of iterates (the reference's Newton steps never leave that
+    subspace), fewer coordinates in every dense step. With a diagonal
+    covariance it is the full factor's columns of the moving coordinates.
+    Kept only where the marginal has more free coordinates than rows.
+    """
+    full = (cov.factor.shape[1], cov.factor_nonzeros, cov.factor_diagonal)
+    if moving.all():
+        return full
+    key = moving.tobytes()
+    hit = cov.marginal.get(key)
+    if hit is None:
+        from ..covariance import factor
+
+        a = np.flatnonzero(moving)
+        sub = cov.cov[np.ix_(a, a)]
+        fac_a = factor(sub)
+        fac = cov.cov[:, a] @ (np.linalg.pinv(sub) @ fac_a)
+        fac[a] = fac_a  # exactly, not through the pseudo-inverse's rounding
+        hit = (fac.shape[1], _nonzeros(fac), bool(np.all(np.count_nonzero(fac, axis=0) == 1)))
+        if len(cov.marginal) >= _MAX_COVARIANCES:
+            cov.marginal.clear()
+        cov.marginal[key] = hit
+    return hit if hit[0] > m else full
 
 
 # ---------------------------------------------------------------------------- compiling the generic kernels
