@@ -82,8 +82,11 @@ from numba.extending import intrinsic
 
 from ._codegen import numba_cache_trusted
 
-#: Postures per block (structure-of-arrays width).
-BLOCK = 128
+#: Postures per block (structure-of-arrays width). 64 rather than 128: the exact method's
+#: dense steps sweep matrices of ``rank**2`` rows, half a megabyte a block on a 47-coordinate
+#: problem, which then stays in a 1 MiB level-2 cache (exact 10-15 % faster on the benchmark
+#: body, paper unchanged, measured in turns); results are the same bits at any width.
+BLOCK = 64
 
 #: Row states inside a block: iterating, solved (its result is final), handed to NumPy, unused.
 ACTIVE = 0.0
@@ -1073,28 +1076,80 @@ def _paper_step2(n, dof, J3, CC, JS, G, ST, IT, TH, D):
             TH[t + b] += JS[o + b] * D[b] + JS[o + B + b] * D[B + b]
 
 
+@njit(cache=_CACHE, fastmath=_FM)
+def _row_weights(m, dof, rows, point_idx, moves, cov):
+    """The nonzero products of ``(J Sigma)[r, k] = sum_l J[r, l] Sigma[l, k]``, once per call.
+
+    For row ``r`` and coordinate ``k``, entries ``ptr[r * dof + k]`` to
+    ``ptr[r * dof + k + 1]`` of ``idx``, ``val`` are the ``l`` (ascending) with
+    ``Sigma[l, k]`` nonzero and ``l`` on the path of the row's point (its
+    Jacobian entry is not exactly zero), and ``Sigma[l, k]``.
+    """
+    ptr = np.zeros(m * dof + 1, dtype=np.int64)
+    count = 0
+    for r in range(m):
+        jr = point_idx[rows[r, 0]]
+        for k in range(dof):
+            for ll in range(dof):
+                if cov[ll, k] != 0.0 and moves[jr, ll] != 0:
+                    count += 1
+            ptr[r * dof + k + 1] = count
+    idx = np.empty(count, dtype=np.int64)
+    val = np.empty(count)
+    e = 0
+    for r in range(m):
+        jr = point_idx[rows[r, 0]]
+        for k in range(dof):
+            for ll in range(dof):
+                if cov[ll, k] != 0.0 and moves[jr, ll] != 0:
+                    idx[e] = ll
+                    val[e] = cov[ll, k]
+                    e += 1
+    return ptr, idx, val
+
+
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
 def _paper_step_general(
-    n, m, dof, rows, point_idx, moves, J3, CC, cov, JS, GR, GL, OK, RB, Y, ST, IT, TH, D, ACC
+    n,
+    m,
+    dof,
+    rows,
+    point_idx,
+    moves,
+    J3,
+    CC,
+    js_ptr,
+    js_idx,
+    js_val,
+    JS,
+    GR,
+    GL,
+    OK,
+    RB,
+    Y,
+    ST,
+    IT,
+    TH,
+    D,
+    ACC,
 ):
     """One paper update for any number of constraint rows (several points).
 
     Products with a Jacobian entry of a coordinate that does not move the
-    row's point (exactly zero) are skipped: on a tree most of them are.
+    row's point (exactly zero) or with a zero covariance entry are skipped
+    (``_row_weights`` lists the others): on a tree most of them are.
     """
     B = BLOCK
     for r in range(m):
-        jr = point_idx[rows[r, 0]]
         for k in range(dof):
             JSo = JS[(r * dof + k) * B :]
             for b in range(n):
                 JSo[b] = 0.0
-            for ll in range(dof):
-                v = cov[ll, k]
-                if v != 0.0 and moves[jr, ll] != 0:
-                    Jl = J3[_row_jac(r, ll, rows, dof) :]
-                    for b in range(n):
-                        JSo[b] += Jl[b] * v
+            for e in range(js_ptr[r * dof + k], js_ptr[r * dof + k + 1]):
+                v = js_val[e]
+                Jl = J3[_row_jac(r, js_idx[e], rows, dof) :]
+                for b in range(n):
+                    JSo[b] += Jl[b] * v
     for r in range(m):
         for s in range(r + 1):
             js_ = point_idx[rows[s, 0]]
@@ -1238,6 +1293,7 @@ def paper_rows(
     assert o <= ws.shape[0]
     ROW = np.zeros(B, dtype=np.int64)
     ACC = np.empty(B)
+    js_ptr, js_idx, js_val = _row_weights(m, dof, rows, point_idx, moves, cov)
     for start in range(0, n, B):
         nb = min(B, n - start)
         _load_block(
@@ -1314,8 +1370,9 @@ def paper_rows(
                 _paper_step2(na, dof, J3, CC, JS, GR, ST, IT, TH, D)
             else:
                 _paper_step_general(
-                    na, m, dof, rows, point_idx, moves, J3, CC, cov, JS, GR, GL, OK, RB, Y, ST, IT, TH, D, ACC
-                )
+                    na, m, dof, rows, point_idx, moves, J3, CC, js_ptr, js_idx, js_val, JS, GR, GL, OK, RB,
+                    Y, ST, IT, TH, D, ACC,
+                )  # fmt: skip
             na = _compact(
                 na,
                 ST,
@@ -1688,45 +1745,47 @@ def _null_basis(n, m, rank, G, A, V, HB, Q2):
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
-def _reduced(n, m, rank, nn, HZ, V, HB, M, P, RR, ACC):
+def _reduced(n, m, rank, nn, HZ, V, HB, M, P, PN, RR, ACC):
     """``RR = (Q^T HZ Q)[m:, m:]`` (lower triangle), the reduced Hessian in the basis of :func:`_null_basis`.
 
     Applies the reflectors to both sides of ``HZ`` (its lower triangle copied into
-    ``M``, ``rank x rank``; ``P``: ``rank`` rows of scratch): ``H M H = M - v w^T - w v^T``
-    with ``p = beta M v`` and ``w = p - (beta / 2) (v^T p) v``. Reflector ``j`` acts on
-    indices ``j..rank-1`` only, and later ones never touch index ``j`` again, so
-    only the trailing block ``M[j:, j:]`` is kept up to date, and of it only the
-    lower triangle (``M`` stays symmetric): each entry below the diagonal is read
-    once for both products of ``M v`` it enters, about ``(rank - j)^2`` multiply-adds
-    per reflector in all.
+    ``M``, ``rank x rank``; ``P``, ``PN``: ``rank`` rows of scratch each):
+    ``H M H = M - v w^T - w v^T`` with ``p = beta M v`` and
+    ``w = p - (beta / 2) (v^T p) v``. Reflector ``j`` acts on indices ``j..rank-1``
+    only, and later ones never touch index ``j`` again, so only the trailing block
+    ``M[j:, j:]`` is kept up to date, and of it only the lower triangle (``M`` stays
+    symmetric): each entry below the diagonal is read once for both products of
+    ``M v`` it enters. The product ``M v`` of the next reflector is summed in the
+    same pass as this reflector's update, from each entry just updated (``M``, at
+    a megabyte or more per block, is read once per reflector, not twice); every
+    sum runs in the order of the separate passes, so the bits are theirs.
     """
     B = BLOCK
+    # M = lower triangle of HZ, and P = M v_0
     for i in range(rank):
-        for k in range(i + 1):
-            o = (i * rank + k) * B
-            Mo = M[o:]
-            Ho = HZ[o:]
+        Pi = P[i * B :]
+        for b in range(n):
+            Pi[b] = 0.0
+    for i in range(rank):
+        Pi = P[i * B :]
+        Vi = V[i * B :]
+        for k in range(i):
+            Mik = M[(i * rank + k) * B :]
+            Hik = HZ[(i * rank + k) * B :]
+            Vk = V[k * B :]
+            Pk = P[k * B :]
             for b in range(n):
-                Mo[b] = Ho[b]
+                mik = Hik[b]
+                Mik[b] = mik
+                Pi[b] += mik * Vk[b]
+                Pk[b] += mik * Vi[b]
+        Mii = M[(i * rank + i) * B :]
+        Hii = HZ[(i * rank + i) * B :]
+        for b in range(n):
+            Mii[b] = Hii[b]
+            Pi[b] += Hii[b] * Vi[b]
     for j in range(m):
-        for i in range(j, rank):
-            Pi = P[i * B :]
-            for b in range(n):
-                Pi[b] = 0.0
-        for i in range(j, rank):
-            Pi = P[i * B :]
-            Vi = V[(j * rank + i) * B :]
-            for k in range(j, i):
-                Mik = M[(i * rank + k) * B :]
-                Vk = V[(j * rank + k) * B :]
-                Pk = P[k * B :]
-                for b in range(n):
-                    mik = Mik[b]
-                    Pi[b] += mik * Vk[b]
-                    Pk[b] += mik * Vi[b]
-            Mii = M[(i * rank + i) * B :]
-            for b in range(n):
-                Pi[b] += Mii[b] * Vi[b]
+        # w = beta p - (beta^2 / 2) (v . p) v, in P
         for b in range(n):
             ACC[b] = 0.0
         for i in range(j, rank):
@@ -1743,15 +1802,47 @@ def _reduced(n, m, rank, nn, HZ, V, HB, M, P, RR, ACC):
             Vi = V[(j * rank + i) * B :]
             for b in range(n):
                 Pi[b] = HBj[b] * Pi[b] - ACC[b] * Vi[b]
+        # M -= v w^T + w v^T, and PN = M v_{j+1} from the updated entries
+        nxt = j + 1 < m
+        for i in range(j + 1, rank):
+            PNi = PN[i * B :]
+            for b in range(n):
+                PNi[b] = 0.0
         for i in range(j, rank):
             Vi = V[(j * rank + i) * B :]
             Wi = P[i * B :]
-            for k in range(j, i + 1):
+            Mij = M[(i * rank + j) * B :]
+            Vj = V[(j * rank + j) * B :]
+            Wj = P[j * B :]
+            for b in range(n):
+                Mij[b] -= Vi[b] * Wj[b] + Wi[b] * Vj[b]
+            if i == j:
+                continue
+            PNi = PN[i * B :]
+            Ui = V[((j + 1) * rank + i) * B :] if nxt else V
+            for k in range(j + 1, i):
                 Mik = M[(i * rank + k) * B :]
                 Vk = V[(j * rank + k) * B :]
                 Wk = P[k * B :]
+                if nxt:
+                    Uk = V[((j + 1) * rank + k) * B :]
+                    PNk = PN[k * B :]
+                    for b in range(n):
+                        mik = Mik[b] - (Vi[b] * Wk[b] + Wi[b] * Vk[b])
+                        Mik[b] = mik
+                        PNi[b] += mik * Uk[b]
+                        PNk[b] += mik * Ui[b]
+                else:
+                    for b in range(n):
+                        Mik[b] -= Vi[b] * Wk[b] + Wi[b] * Vk[b]
+            Mii = M[(i * rank + i) * B :]
+            for b in range(n):
+                Mii[b] -= Vi[b] * Wi[b] + Wi[b] * Vi[b]
+            if nxt:
                 for b in range(n):
-                    Mik[b] -= Vi[b] * Wk[b] + Wi[b] * Vk[b]
+                    PNi[b] += Mii[b] * Ui[b]
+        if nxt:
+            P, PN = PN, P
     for c1 in range(nn):
         for c2 in range(c1 + 1):
             Ro = RR[(c1 * nn + c2) * B :]
@@ -2053,7 +2144,7 @@ def _null_space_step(
     B = BLOCK
     if nn > 0:
         _null_basis(na, m, rank, G, A, HV, HB, Q2)
-        _reduced(na, m, rank, nn, HZ, HV, HB, Q2, V, RR, ACC)
+        _reduced(na, m, rank, nn, HZ, HV, HB, Q2, V, DZ, RR, ACC)
         for b in range(na):
             top = 0.0
             for i in range(nn):
