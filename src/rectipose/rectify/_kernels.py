@@ -2401,6 +2401,7 @@ def exact_rows(
     l_col,
     l_val,
     l_diag,
+    certify,
     cov,
     diag,
     w_row,
@@ -2430,9 +2431,12 @@ def exact_rows(
 ):
     """The exact method (globalised SQP) on every row, as ``exact.solve_exact``.
 
-    Parameters as :func:`paper_rows`, plus ``kkt_tol`` and the nonzeros of the
-    covariance factor ``L (dof, rank)`` (sorted by row). ``state_out`` 1 marks
-    rows for NumPy.
+    Parameters as :func:`paper_rows`, plus ``kkt_tol``, the nonzeros of the
+    covariance factor ``L (dof, rank)`` (sorted by row) and ``certify``: where
+    Gershgorin's bound certifies the Lagrangian's Hessian positive definite, take
+    the range-space step (as the generated kernels do; the certified rows of a
+    block, often one or two, cost a whole block's loops) or the null-space step
+    like every other row (``False``). ``state_out`` 1 marks rows for NumPy.
     """
     n, dof = theta0.shape
     nseg = directions.shape[0]
@@ -2711,7 +2715,7 @@ def exact_rows(
             _lagrangian_hessian(na, dof, rank, H, COUPLED, l_row, l_col, l_val, l_diag, T, HZ)
             certain = False  # some rows have the certificate
             uncertain = na
-            if nn > 0:
+            if nn > 0 and certify:
                 uncertain = _convexity_certificate(na, rank, HZ, GC, D, ST)
                 certain = uncertain < na
             if certain:

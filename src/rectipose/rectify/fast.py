@@ -265,6 +265,7 @@ class _Description(NamedTuple):
     generated: dict[tuple, Any]
     loaded: dict[tuple, Any]
     limits: tuple[np.ndarray, np.ndarray] | None  # the range of motion reported against (None: none)
+    serial: bool  # a serial chain of rotations: kernels may be generated for it
 
 
 def _describe(linkage: Any) -> _Description:
@@ -308,6 +309,7 @@ def _describe(linkage: Any) -> _Description:
         generated={},
         loaded={},
         limits=(linkage.limits[:, 0], linkage.limits[:, 1]) if linkage.has_limits else None,
+        serial=bool(linkage.is_serial_rotational),
     )
     _descriptions[linkage] = desc
     return desc
@@ -730,7 +732,11 @@ def _kernel_args(kernels: Any, prep: _Prepared, method: str, dim: int, max_iter:
         return kernels.paper_rows, (tol_user, RELATIVE_TOL) + shared
     moving = desc.moves[prep.point_idx].any(axis=0)
     rank, nonzeros, diagonal = _marginal_factor(prep.cov, moving, len(prep.rows))
-    middle = (tol_user, RELATIVE_TOL, KKT_TOL, rank, *nonzeros, diagonal)
+    # the range-space step where Gershgorin certifies convexity, as the generated kernels take it
+    # (bit for bit), only where a kernel may be generated: elsewhere the null-space step, which
+    # decides the same (the certificate implies its convexity test), serves those rows too
+    certify = desc.serial and prep.point_axes is None
+    middle = (tol_user, RELATIVE_TOL, KKT_TOL, rank, *nonzeros, diagonal, certify)
     return kernels.exact_rows, middle + shared
 
 
