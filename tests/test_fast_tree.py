@@ -202,19 +202,37 @@ def test_whole_body_both_hands_and_feet(rng, method, full):
     assert_same(got, ref, body)
 
 
-@given(seed=st.integers(0, 2**32 - 1), kind=st.sampled_from(["diag", "full"]), singular=st.booleans())
+def ill_conditioned_cov(rng, dof, cond):
+    """A random rotated covariance with eigenvalues from 1 down to ``1 / cond``."""
+    q, _ = np.linalg.qr(rng.normal(size=(dof, dof)))
+    cov = (q * np.logspace(0, -np.log10(cond), dof)) @ q.T
+    return 0.5 * (cov + cov.T)
+
+
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    kind=st.sampled_from(["diag", "full", "cond1e11", "cond1e12"]),
+    singular=st.booleans(),
+)
 def test_the_exact_kernels_marginal_factor_is_the_conditional_mean(seed, kind, singular):
     """Coordinates that move no constrained point follow the others at their conditional mean.
 
-    Checked against the conditional-mean formula solved directly (``np.linalg.lstsq``), not
-    through the factor: ``F A^T`` is the marginal covariance, the dropped coordinates' rows are
-    the regression on the moving ones, and the rank is the marginal's.
+    With ``F`` the factor, ``A`` the moving coordinates and ``D`` the others, the
+    kernel's postures are ``theta~ + F w``; they are the conditional means given
+    ``theta_A`` and ``|w|`` is the marginal distance when ``F_A F_A^T = S_AA``,
+    ``F_D F_A^T = S_DA`` and ``F_A`` has full column rank (checked by products
+    against the full factor ``L`` the reference uses, ``S = L L^T``, with no
+    inversion, so that ill-conditioned covariances are checked as tightly); for
+    well-conditioned ones also against the regression solved by ``lstsq``.
     """
     from rectipose.rectify import fast
 
     rng = np.random.default_rng(seed)
     dof = int(rng.integers(3, 9))
-    cov = random_cov(rng, dof, kind)
+    if kind.startswith("cond"):
+        cov = ill_conditioned_cov(rng, dof, float(kind[4:]))
+    else:
+        cov = random_cov(rng, dof, kind)
     if singular:
         cov[0, :] = cov[:, 0] = 0.0  # a coordinate with zero variance
     moving = rng.random(dof) < 0.6
@@ -224,17 +242,53 @@ def test_the_exact_kernels_marginal_factor_is_the_conditional_mean(seed, kind, s
     a, f = np.flatnonzero(moving), np.flatnonzero(~moving)
     unit = entry.cov
     sub = unit[np.ix_(a, a)]
-    expected = np.linalg.matrix_rank(sub, tol=1e-9)
     rank, (rows, cols, vals), one_per_column = fast._marginal_factor(entry, moving, 0)
-    if expected == 0:  # nothing free among the moving coordinates: the full factor
+    if not np.any(entry.factor[a]):  # nothing free among the moving coordinates: the full factor
         assert rank == entry.factor.shape[1]
         return
     fac = np.zeros((dof, rank))
     fac[rows, cols] = vals
-    assert rank == expected
-    np.testing.assert_allclose(fac[a] @ fac[a].T, sub, atol=1e-12)
-    regression = np.linalg.lstsq(sub, unit[np.ix_(a, f)], rcond=1e-12)[0].T  # S_FA S_AA^+
-    np.testing.assert_allclose(fac[f], regression @ fac[a], atol=1e-10)
+    # against the full factor the reference solves with (whose product is the covariance up to the
+    # eigen-directions it drops, 1e-12 of the largest: the condition limit's size)
+    full = entry.factor
+    np.testing.assert_allclose(full @ full.T, unit, rtol=0, atol=2e-12)
+    np.testing.assert_allclose(fac[a] @ fac[a].T, full[a] @ full[a].T, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(fac[f] @ fac[a].T, full[f] @ full[a].T, rtol=0, atol=1e-13)
+    assert np.linalg.matrix_rank(fac[a], tol=1e-9 * np.abs(fac).max()) == rank
+    if kind in ("diag", "full"):
+        assert rank == np.linalg.matrix_rank(sub, tol=1e-9)
+        regression = np.linalg.lstsq(sub, unit[np.ix_(a, f)], rcond=1e-12)[0].T  # S_DA S_AA^+
+        np.testing.assert_allclose(fac[f], regression @ fac[a], atol=1e-10)
     assert one_per_column == (kind == "diag")
     # as many rows as the marginal's rank or more: the full factor is kept
     assert fast._marginal_factor(entry, moving, rank)[0] == entry.factor.shape[1]
+
+
+#: (condition number, SD, seed): cases where the factor through the marginal's pseudo-inverse
+#: (``S[:, A] S_AA^+ L_A``, before) missed the reference by 2.9e-10 rad, 2.5e-7 rad, and 3.9e-7
+#: of the distance
+ILL_CONDITIONED = [(1e11, 1.0, 0), (1e12, 0.3, 2), (1e12, 0.05, 1)]
+
+
+@pytest.mark.parametrize(("cond", "sd", "seed"), ILL_CONDITIONED)
+def test_ill_conditioned_covariances_with_coordinates_beyond_the_targets(cond, sd, seed):
+    """A tree whose second branch moves no target (its coordinates follow at their conditional
+    mean in the kernel's marginal factor), and a covariance up to the exact method's condition
+    limit correlating everything: the kernel still gives the reference's answers."""
+    rng = np.random.default_rng(seed)
+    tree = Linkage(
+        [
+            Segment("a", "p1", 1.0, direction=(0.3, 0.9, 0.2), axes=["Z", "X"]),
+            Segment("b", "p2", 0.8, direction=(1.0, 0.0, 0.0), axes=["Y", "Z"]),
+            Segment("c", "p3", 0.6, direction=(0.0, 0.0, 1.0), axes=["Y", "X"], parent="p1"),
+        ],
+        root="p0",
+    )
+    n = 200
+    cov = sd**2 * ill_conditioned_cov(rng, tree.dof, cond)
+    truth = 0.5 * rng.normal(size=(n, tree.dof))
+    theta = truth + rng.multivariate_normal(np.zeros(tree.dof), cov, size=n, method="eigh")
+    target = {"p2": tree.forward(truth)[:, 2]}
+    got, ref = both(tree, theta, target, cov, method="exact")
+    assert_same(got, ref, tree)
+    assert np.mean(ref.converged) > 0.9

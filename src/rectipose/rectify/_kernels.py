@@ -15,13 +15,15 @@ too; huge or non-finite angles use ``math.sin``/``math.cos`` instead. After
 every update the postures still iterating are moved to the front of the block
 (``_compact``), so the loops only run over them.
 
-Rows as views. A loop over a block reads row ``q`` through a view,
-``Xq = X[q * BLOCK :]`` then ``Xq[b]``, never as ``X[q * BLOCK + b]``. Numba
-wraps negative indices around (``i < 0`` means ``i + len``), and where LLVM
-cannot prove an offset non-negative (one computed from a linkage array or
-from a loop variable times a runtime size) it keeps that test per element,
-which turns the loop's contiguous loads and stores into gathers and
-scatters. ``b`` runs from 0, so ``Xq[b]`` needs no test. The arithmetic is
+Rows as views. Where LLVM cannot prove a row's offset non-negative (one
+computed from a linkage array, or from a loop variable times a runtime
+size), a loop over a block reads row ``q`` through a view,
+``Xq = X[q * BLOCK :]`` then ``Xq[b]``, not as ``X[q * BLOCK + b]``. Numba
+wraps negative indices around (``i < 0`` means ``i + len``), and LLVM keeps
+that test per element where it cannot drop it, which turns the loop's
+contiguous loads and stores into gathers and scatters. ``b`` runs from 0,
+so ``Xq[b]`` needs no test (offsets such as ``r * BLOCK`` with ``r`` from a
+``range`` are proven and stay as they are). The arithmetic is
 the same either way, bit for bit; the views made the exact method's dense
 steps 3 to 8 times faster (``_reduced``: 105 to 18 us a posture on the
 56-coordinate body).
@@ -1536,15 +1538,59 @@ def _norm(n, rows, X, OUT):
         OUT[b] = math.sqrt(OUT[b])
 
 
+@njit(cache=_CACHE, fastmath=_FM)
+def _hessian_pairs(dof, point_idx, slide, moves):
+    """The entries ``(k, l)``, ``k <= l``, of the Lagrangian Hessian that a constrained point feeds.
+
+    For point ``q``, entries ``ptr[q]`` to ``ptr[q + 1]`` of ``pk``, ``pl``, ``how``
+    list, ``k`` ascending then ``l``, the pairs where coordinate ``k`` turns (is no
+    slide) and moves the point and ``l`` moves it (elsewhere its second
+    derivative is zero). ``how`` 0: the first point, which sets the entry; 1: a
+    later point that is the entry's first (it adds to zero); 2: adds. Every
+    other entry of ``H`` stays zero. ``mirror`` lists each entry set once.
+    """
+    nq = point_idx.shape[0]
+    seen = np.zeros((dof, dof), dtype=np.int64)
+    ptr = np.zeros(nq + 1, dtype=np.int64)
+    count = 0
+    for q in range(nq):
+        j = point_idx[q]
+        for k in range(dof):
+            if moves[j, k] != 0 and slide[k] == 0:
+                for ll in range(k, dof):
+                    count += 1 if moves[j, ll] != 0 else 0
+        ptr[q + 1] = count
+    pk = np.empty(count, dtype=np.int64)
+    pl = np.empty(count, dtype=np.int64)
+    how = np.empty(count, dtype=np.int64)
+    e = 0
+    for q in range(nq):
+        j = point_idx[q]
+        for k in range(dof):
+            if moves[j, k] != 0 and slide[k] == 0:
+                for ll in range(k, dof):
+                    if moves[j, ll] != 0:
+                        pk[e] = k
+                        pl[e] = ll
+                        how[e] = 2 if seen[k, ll] else (0 if q == 0 else 1)
+                        seen[k, ll] = 1
+                        e += 1
+    mirror = np.flatnonzero(seen.ravel())
+    return ptr, pk, pl, how, mirror
+
+
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
-def _hessian(n, dof, dim, point_idx, rows, slide, moves, W, J3, LAM, L3, AX, H):
+def _hessian(
+    n, dof, dim, point_idx, rows, moves, W, J3, LAM, L3, AX, hp_ptr, hp_k, hp_l, hp_how, hp_mirror, H
+):
     """``H[k, l] = sum_i lam_i d2 c_i / dq_k dq_l`` (``kinematics.point_hessian_dot``), full matrix.
 
     For ``k <= l``: ``(lam x w_k) . J_l`` summed over the constrained points,
-    zero where coordinate ``k`` does not move the point or is a slide (and
-    where ``l`` does not move it: ``J_l`` is zero); mirrored below. A point's
-    multiplier ``lam`` (3 rows of ``L3``) holds its rows' multipliers and zero
-    for its unconstrained axes.
+    over the entries :func:`_hessian_pairs` lists (the others are zero: ``k``
+    does not move the point or is a slide, or ``l`` does not move it), then
+    mirrored. The rest of ``H`` must hold zeros. A point's multiplier ``lam``
+    (3 rows of ``L3``) holds its rows' multipliers and zero for its
+    unconstrained axes.
     """
     B = BLOCK
     Lx = L3[0:]
@@ -1563,6 +1609,8 @@ def _hessian(n, dof, dim, point_idx, rows, slide, moves, W, J3, LAM, L3, AX, H):
                 for b in range(n):
                     Lq[b] = Lr[b]
         for k in range(dof):
+            if moves[j, k] == 0:
+                continue
             Wx = W[3 * k * B :]
             Wy = W[(3 * k + 1) * B :]
             Wz = W[(3 * k + 2) * B :]
@@ -1579,40 +1627,44 @@ def _hessian(n, dof, dim, point_idx, rows, slide, moves, W, J3, LAM, L3, AX, H):
                     Ax[b] = Ly[b] * Wz[b]
                     Ay[b] = -Lx[b] * Wz[b]
                     Az[b] = Lx[b] * Wy[b] - Ly[b] * Wx[b]
-        for k in range(dof):
+        for e in range(hp_ptr[q], hp_ptr[q + 1]):
+            k = hp_k[e]
+            ll = hp_l[e]
             Ax = AX[3 * k * B :]
             Ay = AX[(3 * k + 1) * B :]
             Az = AX[(3 * k + 2) * B :]
-            turns = moves[j, k] != 0 and slide[k] == 0
-            for ll in range(k, dof):
-                Ho = H[(k * dof + ll) * B :]
-                Jx = J3[(q * dof + ll) * 3 * B :]
-                Jy = J3[((q * dof + ll) * 3 + 1) * B :]
-                Jz = J3[((q * dof + ll) * 3 + 2) * B :]
-                if q == 0 and not (turns and moves[j, ll] != 0):
-                    for b in range(n):
-                        Ho[b] = 0.0
-                elif q == 0:
-                    for b in range(n):
-                        Ho[b] = Ax[b] * Jx[b] + Ay[b] * Jy[b] + Az[b] * Jz[b]
-                elif turns and moves[j, ll] != 0:
-                    for b in range(n):
-                        Ho[b] += Ax[b] * Jx[b] + Ay[b] * Jy[b] + Az[b] * Jz[b]
-    for k in range(dof):
-        for ll in range(k):
             Ho = H[(k * dof + ll) * B :]
-            Ht = H[(ll * dof + k) * B :]
-            for b in range(n):
-                Ho[b] = Ht[b]
+            Jx = J3[(q * dof + ll) * 3 * B :]
+            Jy = J3[((q * dof + ll) * 3 + 1) * B :]
+            Jz = J3[((q * dof + ll) * 3 + 2) * B :]
+            how = hp_how[e]
+            if how == 0:
+                for b in range(n):
+                    Ho[b] = Ax[b] * Jx[b] + Ay[b] * Jy[b] + Az[b] * Jz[b]
+            elif how == 1:
+                for b in range(n):
+                    Ho[b] = 0.0 + (Ax[b] * Jx[b] + Ay[b] * Jy[b] + Az[b] * Jz[b])
+            else:
+                for b in range(n):
+                    Ho[b] += Ax[b] * Jx[b] + Ay[b] * Jy[b] + Az[b] * Jz[b]
+    for e in range(hp_mirror.shape[0]):
+        k = hp_mirror[e] // dof
+        ll = hp_mirror[e] % dof
+        Ho = H[(ll * dof + k) * B :]
+        Ht = H[(k * dof + ll) * B :]
+        for b in range(n):
+            Ho[b] = Ht[b]
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
-def _lagrangian_hessian(n, dof, rank, H, coupled, l_row, l_col, l_val, l_diag, T, HZ):
+def _lagrangian_hessian(n, dof, rank, H, coupled, t_used, l_row, l_col, l_val, l_diag, T, HZ):
     """``HZ = I + L^T H L`` (full ``rank x rank``); ``l_diag``: one nonzero per column of ``L``.
 
     ``coupled[k, l]`` is 0 where no constrained point is moved by both coordinates
     ``k`` and ``l`` (``H[k, l]`` is zero: e.g. two different limbs); ``coupled[k, k]``
-    is 0 for a coordinate that moves none.
+    is 0 for a coordinate that moves none. ``t_used[k, s]`` is 0 where ``(H L)[k, s]``
+    is zero for that reason (no coordinate of column ``s`` of ``L`` is coupled to ``k``);
+    those products are skipped (a sum from ``+0`` is unchanged by adding zeros).
     """
     B = BLOCK
     if l_diag:
@@ -1665,6 +1717,8 @@ def _lagrangian_hessian(n, dof, rank, H, coupled, l_row, l_col, l_val, l_diag, T
         if coupled[k, k] == 0:
             continue  # a zero row of T
         for s in range(r + 1):
+            if t_used[k, s] == 0:
+                continue  # a zero entry of T
             Ho = HZ[(r * rank + s) * B :]
             Tk = T[(k * rank + s) * B :]
             for b in range(n):
@@ -2582,6 +2636,8 @@ def exact_rows(
     assert o + m * B <= ws2.shape[0]
     ROW = np.zeros(B, dtype=np.int64)
     ACC = np.empty(B)
+    hp_ptr, hp_k, hp_l, hp_how, hp_mirror = _hessian_pairs(dof, point_idx, slide, moves)
+    H[:] = 0.0  # the entries no constrained point feeds, for good
     # COUPLED[k, l] 1 where some constrained point is moved by coordinates k and l both
     COUPLED = np.zeros((dof, dof), dtype=np.int64)
     for q in range(nq):
@@ -2590,6 +2646,11 @@ def exact_rows(
             if moves[j, k] != 0:
                 for ll in range(dof):
                     COUPLED[k, ll] = 1 if moves[j, ll] != 0 else COUPLED[k, ll]
+    # T_USED[k, s] 1 where (H L)[k, s] may be nonzero: some coordinate of column s of L is coupled to k
+    T_USED = np.zeros((dof, max(rank, 1)), dtype=np.int64)
+    for e in range(l_row.shape[0]):
+        for k in range(dof):
+            T_USED[k, l_col[e]] = 1 if COUPLED[k, l_row[e]] != 0 else T_USED[k, l_col[e]]
     for start in range(0, n, B):
         nb = min(B, n - start)
         _load_block(
@@ -2711,8 +2772,26 @@ def exact_rows(
                 break
 
             # ---- Newton step on the KKT system with the exact Hessian of the Lagrangian
-            _hessian(na, dof, dim, point_idx, rows, slide, moves, W, J3, LAM, L3, AX, H)
-            _lagrangian_hessian(na, dof, rank, H, COUPLED, l_row, l_col, l_val, l_diag, T, HZ)
+            _hessian(
+                na,
+                dof,
+                dim,
+                point_idx,
+                rows,
+                moves,
+                W,
+                J3,
+                LAM,
+                L3,
+                AX,
+                hp_ptr,
+                hp_k,
+                hp_l,
+                hp_how,
+                hp_mirror,
+                H,
+            )
+            _lagrangian_hessian(na, dof, rank, H, COUPLED, T_USED, l_row, l_col, l_val, l_diag, T, HZ)
             certain = False  # some rows have the certificate
             uncertain = na
             if nn > 0 and certify:

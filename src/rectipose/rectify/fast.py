@@ -730,12 +730,17 @@ def _kernel_args(kernels: Any, prep: _Prepared, method: str, dim: int, max_iter:
     tol_user = -1.0 if tol is None else float(tol)
     if method == "paper":
         return kernels.paper_rows, (tol_user, RELATIVE_TOL) + shared
-    moving = desc.moves[prep.point_idx].any(axis=0)
-    rank, nonzeros, diagonal = _marginal_factor(prep.cov, moving, len(prep.rows))
-    # the range-space step where Gershgorin certifies convexity, as the generated kernels take it
-    # (bit for bit), only where a kernel may be generated: elsewhere the null-space step, which
-    # decides the same (the certificate implies its convexity test), serves those rows too
+    # where a kernel may be generated for the linkage, the generic kernel computes what the
+    # generated one does, bit for bit: the full factor, and the range-space step where Gershgorin
+    # certifies convexity. Elsewhere the marginal factor, and the null-space step for every row
+    # (it decides the same: the certificate implies its convexity test)
     certify = desc.serial and prep.point_axes is None
+    cov = prep.cov
+    if certify:
+        rank, nonzeros, diagonal = cov.factor.shape[1], cov.factor_nonzeros, cov.factor_diagonal
+    else:
+        moving = desc.moves[prep.point_idx].any(axis=0)
+        rank, nonzeros, diagonal = _marginal_factor(cov, moving, len(prep.rows))
     middle = (tol_user, RELATIVE_TOL, KKT_TOL, rank, *nonzeros, diagonal, certify)
     return kernels.exact_rows, middle + shared
 
@@ -745,15 +750,19 @@ def _marginal_factor(cov: _Covariance, moving: np.ndarray, m: int) -> tuple[int,
 
     The coordinates that move no constrained point (``moving`` False: a head,
     toes, fingers beyond the targets) do not enter the constraints, so at the
-    optimum they sit at their conditional mean given the others,
-    ``theta_F = theta~_F + S_FA S_AA^+ (theta_A - theta~_A)``, and the distance
-    is the marginal one of ``theta_A``. The kernel then works in the
-    ``rank(S_AA)`` whitened coordinates of that marginal, with the factor
-    ``S[:, A] S_AA^+ L_A`` (``L_A`` the factor of ``S_AA``): the same optimum,
-    the same path of iterates (the reference's Newton steps never leave that
-    subspace), fewer coordinates in every dense step. With a diagonal
-    covariance it is the full factor's columns of the moving coordinates.
-    Kept only where the marginal has more free coordinates than rows.
+    optimum they sit at their conditional mean given the others and the
+    distance is the marginal one of the others. In the whitened coordinates
+    ``z`` of the factor ``L`` (``theta = theta~ + L z``) the optimum lies in the
+    row space of ``L[A]`` (``A``: the moving coordinates): the minimum-norm ``z``
+    for its ``theta_A``, whose ``L[F] z`` is that conditional mean. The kernel
+    works in that subspace, with the factor ``L V`` (``V``: an orthonormal
+    basis of the row space, the right singular vectors of ``L[A]``): ``z = V w``
+    and ``|w| = |z|``, so the same optimum and the same iterates (the
+    reference's Newton steps never leave the subspace) in fewer coordinates,
+    and no inversion of the marginal covariance (its condition number may be
+    the limit's, 1e12). With one nonzero per column of ``L`` (a diagonal
+    covariance), ``L V`` is the columns of the moving coordinates. Kept only
+    where the subspace has more dimensions than rows.
     """
     full = (cov.factor.shape[1], cov.factor_nonzeros, cov.factor_diagonal)
     if moving.all():
@@ -761,13 +770,13 @@ def _marginal_factor(cov: _Covariance, moving: np.ndarray, m: int) -> tuple[int,
     key = moving.tobytes()
     hit = cov.marginal.get(key)
     if hit is None:
-        from ..covariance import factor
-
-        a = np.flatnonzero(moving)
-        sub = cov.cov[np.ix_(a, a)]
-        fac_a = factor(sub)
-        fac = cov.cov[:, a] @ (np.linalg.pinv(sub) @ fac_a)
-        fac[a] = fac_a  # exactly, not through the pseudo-inverse's rounding
+        fac = cov.factor
+        if cov.factor_diagonal:
+            fac = fac[:, np.flatnonzero(np.any(fac[moving] != 0.0, axis=0))]
+        elif fac.shape[1]:
+            _, sv, vt = np.linalg.svd(fac[moving], full_matrices=False)
+            keep = sv > sv[0] * max(fac.shape) * np.finfo(float).eps if sv.size else sv > 0
+            fac = fac @ vt[keep].T
         hit = (fac.shape[1], _nonzeros(fac), bool(np.all(np.count_nonzero(fac, axis=0) == 1)))
         if len(cov.marginal) >= _MAX_COVARIANCES:
             cov.marginal.clear()
