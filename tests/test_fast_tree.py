@@ -292,3 +292,24 @@ def test_ill_conditioned_covariances_with_coordinates_beyond_the_targets(cond, s
     got, ref = both(tree, theta, target, cov, method="exact")
     assert_same(got, ref, tree)
     assert np.mean(ref.converged) > 0.9
+
+
+def test_the_marginal_factor_keeps_the_blocks_of_a_block_diagonal_covariance():
+    """Two equal blocks (a left and a right limb): every column of the kernel's factor stays in
+    one block (a basis from one SVD over all columns would mix the blocks, their singular values
+    being equal, and fill the factor)."""
+    from rectipose.rectify import fast
+
+    corr = 0.5 ** np.abs(np.subtract.outer(np.arange(4), np.arange(4)))
+    block = corr * np.outer([0.1, 0.2, 0.3, 0.2], [0.1, 0.2, 0.3, 0.2])
+    cov = np.zeros((8, 8))
+    cov[:4, :4] = cov[4:, 4:] = block
+    moving = np.array([1, 1, 1, 0, 1, 1, 1, 0], dtype=bool)  # the last coordinate of each limb is beyond
+    rank, (rows, cols, vals), _ = fast._marginal_factor(fast._covariance(cov, 8), moving, 0)
+    fac = np.zeros((8, rank))
+    fac[rows, cols] = vals
+    assert rank == 6
+    in_first = np.any(fac[:4] != 0.0, axis=0)
+    in_second = np.any(fac[4:] != 0.0, axis=0)
+    assert not np.any(in_first & in_second)
+    assert in_first.sum() == in_second.sum() == 3

@@ -745,6 +745,30 @@ def _kernel_args(kernels: Any, prep: _Prepared, method: str, dim: int, max_iter:
     return kernels.exact_rows, middle + shared
 
 
+def _column_groups(fac: np.ndarray) -> list[np.ndarray]:
+    """The factor's columns grouped by the coordinates they share (connected through rows).
+
+    A block-diagonal covariance (correlations within each limb) has a factor whose
+    columns fall into one group per block; the marginal's basis is then taken per
+    group, so it keeps the blocks' zeros (one SVD over all columns would mix
+    blocks with equal singular values, left and right limbs, into a dense factor).
+    """
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    used = csr_matrix(fac != 0.0)
+    _, label = connected_components(used.T @ used, directed=False)
+    return [np.flatnonzero(label == g) for g in range(label.max() + 1)] if label.size else []
+
+
+def _row_space_basis(fac: np.ndarray, moving: np.ndarray) -> np.ndarray:
+    """``fac @ V``: ``V`` an orthonormal basis (SVD) of the row space of ``fac[moving]``."""
+    _, sv, vt = np.linalg.svd(fac[moving], full_matrices=False)
+    if not sv.size:
+        return fac[:, :0]
+    return fac @ vt[sv > sv[0] * max(fac.shape) * np.finfo(float).eps].T
+
+
 def _marginal_factor(cov: _Covariance, moving: np.ndarray, m: int) -> tuple[int, tuple, bool]:
     """The exact kernel's covariance factor: rank, nonzeros (sorted by row), one nonzero per column.
 
@@ -773,10 +797,8 @@ def _marginal_factor(cov: _Covariance, moving: np.ndarray, m: int) -> tuple[int,
         fac = cov.factor
         if cov.factor_diagonal:
             fac = fac[:, np.flatnonzero(np.any(fac[moving] != 0.0, axis=0))]
-        elif fac.shape[1]:
-            _, sv, vt = np.linalg.svd(fac[moving], full_matrices=False)
-            keep = sv > sv[0] * max(fac.shape) * np.finfo(float).eps if sv.size else sv > 0
-            fac = fac @ vt[keep].T
+        else:
+            fac = np.hstack([_row_space_basis(fac[:, cols], moving) for cols in _column_groups(fac)])
         hit = (fac.shape[1], _nonzeros(fac), bool(np.all(np.count_nonzero(fac, axis=0) == 1)))
         if len(cov.marginal) >= _MAX_COVARIANCES:
             cov.marginal.clear()
