@@ -9,10 +9,27 @@ from __future__ import annotations
 
 import difflib
 import numbers
+import os
 from collections.abc import Iterable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+
+def read_text_file(path: str | os.PathLike, what: str, expected: str | None = None) -> str:
+    """The text of a file (UTF-8, undecodable bytes replaced), or a ``ValueError`` naming it.
+
+    ``what`` names the file in messages (``"BVH file"``); ``expected`` the missing-file
+    message's description of it, if other (e.g. with its suffixes).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"Expected an existing {expected or what}, got {str(path)!r}")
+    try:
+        return path.read_text(encoding="utf-8", errors="replace")
+    except OSError as exc:
+        raise ValueError(f"Cannot read {what} {str(path)!r}: {exc.strerror or exc}") from None
 
 
 def closest_names(name: str, valid: Iterable[str]) -> str:

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from .._output import check_output, write_text
+from .._validation import read_text_file
 from ._tree import AUX, TreeBuilder
 
 __all__ = ["read_bvh", "write_bvh", "linkage_from_bvh", "CHANNELS"]
@@ -75,13 +76,7 @@ def _floats(tokens: list[str], count: int, lines: _Lines, line: int, what: str) 
 
 def _parse(path: Path) -> tuple[list[dict[str, Any]], np.ndarray, float]:
     file = repr(str(path))
-    if not path.is_file():
-        raise ValueError(f"Expected an existing BVH file, got {str(path)!r}")
-    try:
-        text = path.read_text(encoding="utf-8", errors="replace")
-    except OSError as exc:
-        raise ValueError(f"Cannot read BVH file {file}: {exc.strerror or exc}") from None
-    lines = _Lines(text, file)
+    lines = _Lines(read_text_file(path, "BVH file"), file)
     n, tokens = lines.next("HIERARCHY")
     if tokens != ["HIERARCHY"]:
         raise lines.error(f"expected 'HIERARCHY', got {' '.join(tokens)!r}", n)

@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from .._output import check_output, write_text
-from .._validation import check_array
+from .._validation import check_array, read_text_file
 
 __all__ = [
     "write_mot",
@@ -370,13 +370,7 @@ class _Text:
     def __init__(self, path: str | os.PathLike, kind: str, suffixes: tuple[str, ...]) -> None:
         self.kind = kind
         self.file = repr(os.fspath(path))
-        p = Path(path)
-        if not p.is_file():
-            raise ValueError(f"Expected an existing {kind} file ({', '.join(suffixes)}), got {self.file}")
-        try:
-            text = p.read_text(encoding="utf-8", errors="replace")
-        except OSError as exc:
-            raise ValueError(f"Cannot read {kind} file {self.file}: {exc.strerror or exc}") from None
+        text = read_text_file(path, f"{kind} file", f"{kind} file ({', '.join(suffixes)})")
         self.lines = text.splitlines()
 
     def error(self, message: str, line: int | None = None) -> ValueError:
