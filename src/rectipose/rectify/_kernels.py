@@ -2279,6 +2279,245 @@ def _null_space_step(
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
+def _sparse_cholesky(na, rank, col_ptr, ent_row, upd_ptr, upd_a, upd_b, KX, LX, OK, shift, ACC):
+    """The plan's Cholesky of ``K - shift I`` (entries ``KX``) into ``LX``, as :func:`_cholesky`.
+
+    Left-looking, column by column; the diagonal holds reciprocals. ``OK[b]``
+    becomes 0 where a pivot is not positive (the reciprocal is 1 there).
+    """
+    B = BLOCK
+    for p in range(rank):
+        d = col_ptr[p]
+        for e in range(d, col_ptr[p + 1]):
+            Ke = KX[e * B :]
+            for b in range(na):
+                ACC[b] = Ke[b]
+            if e == d:
+                for b in range(na):
+                    ACC[b] -= shift[b]
+            u0 = upd_ptr[e]
+            u1 = upd_ptr[e + 1]
+            # four products per pass over ACC (its loads and stores bound the loop)
+            for u in range(u0, u1 - 3, 4):
+                La = LX[upd_a[u] * B :]
+                Lb = LX[upd_b[u] * B :]
+                Lc = LX[upd_a[u + 1] * B :]
+                Ld = LX[upd_b[u + 1] * B :]
+                Lf = LX[upd_a[u + 2] * B :]
+                Lg = LX[upd_b[u + 2] * B :]
+                Lh = LX[upd_a[u + 3] * B :]
+                Li = LX[upd_b[u + 3] * B :]
+                for b in range(na):
+                    ACC[b] -= (La[b] * Lb[b] + Lc[b] * Ld[b]) + (Lf[b] * Lg[b] + Lh[b] * Li[b])
+            for u in range(u1 - (u1 - u0) % 4, u1):
+                La = LX[upd_a[u] * B :]
+                Lb = LX[upd_b[u] * B :]
+                for b in range(na):
+                    ACC[b] -= La[b] * Lb[b]
+            Le = LX[e * B :]
+            if e == d:
+                for b in range(na):
+                    v = ACC[b]
+                    good = v > 0.0
+                    OK[b] = OK[b] if good else 0.0
+                    Le[b] = 1.0 / math.sqrt(v if good else 1.0)
+            else:
+                Ld = LX[d * B :]
+                for b in range(na):
+                    Le[b] = ACC[b] * Ld[b]
+
+
+@njit(cache=_CACHE, fastmath=_FM, _nrt=False)
+def _augmented_step(
+    na, m, rank, plan, HZ, G, GR, GL, CC, Z, KX, LX, XQ, YP, RHO, SHF, SG, SGL, OKA, ZERO, ACC, DZ, LAMN, ST
+):
+    """Newton's step from the sparse factor of ``K = HZ + rho G^T G`` (``_elimination``'s plan).
+
+    A factor of ``K - s I`` with ``s`` above the reference's convexity threshold
+    and its margin (``s`` bounds ``|RR_ii|`` by ``|HZ|_F``, and the factor's
+    rounding by ``rho |G|_F^2``) proves the reduced Hessian convex (Finsler:
+    ``Z^T K Z`` is the reduced Hessian). Then the KKT system is solved with
+    ``K``'s factor (``K dz + G^T lam = -z - rho G^T c``, ``G dz = -c``: the same
+    ``dz`` and ``lam`` as with ``HZ``) through the ``m x m`` Schur complement
+    ``G K^-1 G^T``. ``rho = (1 + max |HZ_ii|) / min pivot^2`` of ``G G^T``.
+    Writes ``DZ`` and ``LAMN``; returns the number of active slots without the
+    proof (the caller takes the dense null-space step for the block then).
+    """
+    B = BLOCK
+    h = 3
+    perm = plan[plan[h] : plan[h] + plan[h + 1]]
+    col_ptr = plan[plan[h + 2] : plan[h + 2] + plan[h + 3]]
+    ent_row = plan[plan[h + 4] : plan[h + 4] + plan[h + 5]]
+    ent_src = plan[plan[h + 6] : plan[h + 6] + plan[h + 7]]
+    upd_ptr = plan[plan[h + 8] : plan[h + 8] + plan[h + 9]]
+    upd_a = plan[plan[h + 10] : plan[h + 10] + plan[h + 11]]
+    upd_b = plan[plan[h + 12] : plan[h + 12] + plan[h + 13]]
+    gg_ptr = plan[plan[h + 14] : plan[h + 14] + plan[h + 15]]
+    gg_row = plan[plan[h + 16] : plan[h + 16] + plan[h + 17]]
+    reach_ptr = plan[plan[h + 18] : plan[h + 18] + plan[h + 19]]
+    reach_col = plan[plan[h + 20] : plan[h + 20] + plan[h + 21]]
+    pair_ptr = plan[plan[h + 22] : plan[h + 22] + plan[h + 23]]
+    pair_idx = plan[plan[h + 24] : plan[h + 24] + plan[h + 25]]
+    nnz = ent_row.shape[0]
+    # rho = (1 + max |HZ_ii|) / min pivot^2 of G G^T (GL holds the reciprocal pivots)
+    for b in range(na):
+        RHO[b] = 0.0
+        ACC[b] = 0.0
+    for r in range(rank):
+        Hr = HZ[(r * rank + r) * B :]
+        for b in range(na):
+            RHO[b] = max(RHO[b], abs(Hr[b]))
+    for q in range(m):
+        Lq = GL[(q * m + q) * B :]
+        for b in range(na):
+            ACC[b] = max(ACC[b], Lq[b] * Lq[b])
+    for b in range(na):
+        rho = (1.0 + RHO[b]) * ACC[b]
+        RHO[b] = rho if (rho > 0.0) & (rho < 1e300) else 1.0
+    # the shift: the threshold plus the margin times |HZ|_F (a bound on |RR_ii|) and rho |G|_F^2
+    for b in range(na):
+        SHF[b] = 0.0  # |HZ|_F^2 over the pattern
+        ACC[b] = 0.0  # |G|_F^2, the trace of G G^T
+    for q in range(m):
+        Gq = GR[(q * m + q) * B :]
+        for b in range(na):
+            ACC[b] += Gq[b]
+    for p in range(rank):
+        for e in range(col_ptr[p], col_ptr[p + 1]):
+            He = HZ[ent_src[e] * B :]
+            w = 1.0 if e == col_ptr[p] else 2.0
+            for b in range(na):
+                SHF[b] += w * (He[b] * He[b])
+    for b in range(na):
+        SHF[b] = _CONVEX_EIG + _CONVEX_MARGIN * (1.0 + math.sqrt(SHF[b]) + RHO[b] * ACC[b])
+    # K's entries
+    for e in range(nnz):
+        src = ent_src[e]
+        ga = src // rank
+        gb = src - ga * rank
+        Ke = KX[e * B :]
+        for b in range(na):
+            ACC[b] = 0.0
+        for t in range(gg_ptr[e], gg_ptr[e + 1]):
+            q = gg_row[t]
+            Ga = G[(q * rank + ga) * B :]
+            Gb = G[(q * rank + gb) * B :]
+            for b in range(na):
+                ACC[b] += Ga[b] * Gb[b]
+        He = HZ[src * B :]
+        for b in range(na):
+            Ke[b] = He[b] + RHO[b] * ACC[b]
+    _fill_rows(na, 1, OKA, 1.0)
+    _sparse_cholesky(na, rank, col_ptr, ent_row, upd_ptr, upd_a, upd_b, KX, LX, OKA, SHF, ACC)
+    uncertain = 0
+    for b in range(na):
+        uncertain += 1 if (ST[b] == ACTIVE) & ~(OKA[b] > 0.5) else 0
+    if uncertain > 0:
+        return uncertain
+    _sparse_cholesky(na, rank, col_ptr, ent_row, upd_ptr, upd_a, upd_b, KX, LX, OKA, ZERO, ACC)
+    # the right-hand side -z - rho G^T c, in the order of elimination, and L y = it
+    for p in range(rank):
+        a = perm[p]
+        Yp = YP[p * B :]
+        Za = Z[a * B :]
+        for b in range(na):
+            ACC[b] = 0.0
+        for q in range(m):
+            Ga = G[(q * rank + a) * B :]
+            Cq = CC[q * B :]
+            for b in range(na):
+                ACC[b] += Ga[b] * Cq[b]
+        for b in range(na):
+            Yp[b] = -Za[b] - RHO[b] * ACC[b]
+    for p in range(rank):
+        Yp = YP[p * B :]
+        Ld = LX[col_ptr[p] * B :]
+        for b in range(na):
+            Yp[b] *= Ld[b]
+        for e in range(col_ptr[p] + 1, col_ptr[p + 1]):
+            Yi = YP[ent_row[e] * B :]
+            Le = LX[e * B :]
+            for b in range(na):
+                Yi[b] -= Le[b] * Yp[b]
+    # X = L^-1 P G^T, column q over the rows its solve reaches
+    for q in range(m):
+        Xq = XQ[q * rank * B :]
+        Gq = G[q * rank * B :]
+        for t in range(reach_ptr[q], reach_ptr[q + 1]):
+            p = reach_col[t]
+            Xp = Xq[p * B :]
+            Gp = Gq[perm[p] * B :]
+            for b in range(na):
+                Xp[b] = Gp[b]
+        for t in range(reach_ptr[q], reach_ptr[q + 1]):
+            p = reach_col[t]
+            Xp = Xq[p * B :]
+            Ld = LX[col_ptr[p] * B :]
+            for b in range(na):
+                Xp[b] *= Ld[b]
+            for e in range(col_ptr[p] + 1, col_ptr[p + 1]):
+                Xi = Xq[ent_row[e] * B :]
+                Le = LX[e * B :]
+                for b in range(na):
+                    Xi[b] -= Le[b] * Xp[b]
+    # the Schur complement S = X^T X and S lam = X^T y + c
+    k = 0
+    for q1 in range(m):
+        X1 = XQ[q1 * rank * B :]
+        for q2 in range(q1 + 1):
+            X2 = XQ[q2 * rank * B :]
+            So = SG[(q1 * m + q2) * B :]
+            for b in range(na):
+                So[b] = 0.0
+            for t in range(pair_ptr[k], pair_ptr[k + 1]):
+                p = pair_idx[t]
+                X1p = X1[p * B :]
+                X2p = X2[p * B :]
+                for b in range(na):
+                    So[b] += X1p[b] * X2p[b]
+            k += 1
+        Lq = LAMN[q1 * B :]
+        Cq = CC[q1 * B :]
+        for b in range(na):
+            Lq[b] = Cq[b]
+        for t in range(reach_ptr[q1], reach_ptr[q1 + 1]):
+            p = reach_col[t]
+            X1p = X1[p * B :]
+            Yp = YP[p * B :]
+            for b in range(na):
+                Lq[b] += X1p[b] * Yp[b]
+    _cholesky(na, m, SG, SGL, OKA, ZERO, ACC)
+    _chol_solve(na, m, SGL, LAMN, ACC)
+    # L^T P dz = y - X lam
+    for q in range(m):
+        Xq = XQ[q * rank * B :]
+        Lq = LAMN[q * B :]
+        for t in range(reach_ptr[q], reach_ptr[q + 1]):
+            p = reach_col[t]
+            Xp = Xq[p * B :]
+            Yp = YP[p * B :]
+            for b in range(na):
+                Yp[b] -= Xp[b] * Lq[b]
+    for p in range(rank - 1, -1, -1):
+        Yp = YP[p * B :]
+        for e in range(col_ptr[p] + 1, col_ptr[p + 1]):
+            Yi = YP[ent_row[e] * B :]
+            Le = LX[e * B :]
+            for b in range(na):
+                Yp[b] -= Le[b] * Yi[b]
+        Ld = LX[col_ptr[p] * B :]
+        Da = DZ[perm[p] * B :]
+        for b in range(na):
+            v = Yp[b] * Ld[b]
+            Yp[b] = v
+            Da[b] = v
+    uncertain = 0
+    for b in range(na):
+        uncertain += 1 if (ST[b] == ACTIVE) & ~(OKA[b] > 0.5) else 0
+    return uncertain
+
+
+@njit(cache=_CACHE, fastmath=_FM, _nrt=False)
 def _take_range_step(na, m, rank, GC, DZR, LAMR, DZ, LAMN):
     """Slots with the convexity certificate take the range-space step, the others the null-space one."""
     B = BLOCK
@@ -2456,6 +2695,7 @@ def exact_rows(
     l_val,
     l_diag,
     certify,
+    plan,
     cov,
     diag,
     w_row,
@@ -2490,7 +2730,10 @@ def exact_rows(
     Gershgorin's bound certifies the Lagrangian's Hessian positive definite, take
     the range-space step (as the generated kernels do; the certified rows of a
     block, often one or two, cost a whole block's loops) or the null-space step
-    like every other row (``False``). ``state_out`` 1 marks rows for NumPy.
+    like every other row (``False``); ``plan``: where not empty, the packed plan of
+    :mod:`._elimination`, whose sparse step (:func:`_augmented_step`) every block
+    takes first, and the null-space step only where some active row lacks its
+    proof of convexity. ``state_out`` 1 marks rows for NumPy.
     """
     n, dof = theta0.shape
     nseg = directions.shape[0]
@@ -2634,6 +2877,19 @@ def exact_rows(
     DZR, o = _carve(ws2, o, rank * B, 8)
     LAMR = ws2[o : o + m * B]
     assert o + m * B <= ws2.shape[0]
+    # the sparse step's arrays (an empty plan: none)
+    sparse = plan.shape[0] > 0
+    nnz = plan[2] if sparse else 0
+    ws3 = np.empty((2 * nnz + m * rank + rank + 3) * B + 1024 * 6)
+    o = 0
+    KX, o = _carve(ws3, o, nnz * B, 1)
+    LX, o = _carve(ws3, o, nnz * B, 2)
+    XQ, o = _carve(ws3, o, m * rank * B, 3)
+    YP, o = _carve(ws3, o, rank * B, 4)
+    RHO, o = _carve(ws3, o, B, 5)
+    SHF, o = _carve(ws3, o, B, 6)
+    OKA = ws3[o : o + B]
+    assert o + B <= ws3.shape[0]
     ROW = np.zeros(B, dtype=np.int64)
     ACC = np.empty(B)
     hp_ptr, hp_k, hp_l, hp_how, hp_mirror = _hessian_pairs(dof, point_idx, slide, moves)
@@ -2794,7 +3050,12 @@ def exact_rows(
             _lagrangian_hessian(na, dof, rank, H, COUPLED, T_USED, l_row, l_col, l_val, l_diag, T, HZ)
             certain = False  # some rows have the certificate
             uncertain = na
-            if nn > 0 and certify:
+            if nn > 0 and sparse:
+                uncertain = _augmented_step(
+                    na, m, rank, plan, HZ, G, GR, GL, CC, Z, KX, LX, XQ, YP, RHO, SHF, SG, SGL, OKA,
+                    ZERO, ACC, DZ, LAMN, ST,
+                )  # fmt: skip
+            elif nn > 0 and certify:
                 uncertain = _convexity_certificate(na, rank, HZ, GC, D, ST)
                 certain = uncertain < na
             if certain:

@@ -1,0 +1,207 @@
+"""The exact kernel's sparse Newton step: the elimination plan and ``_kernels._augmented_step``.
+
+References we did not write: NumPy's dense Cholesky and KKT solve, and the
+reduced Hessian's eigenvalues from an SVD null-space basis.
+"""
+
+import numpy as np
+import pytest
+from hypothesis import assume, given
+from hypothesis import strategies as st
+
+from rectipose.rectify._elimination import elimination_plan, minimum_degree, unpack
+
+
+def tree_problem(rng, rank, m):
+    """A coordinate tree (``parent[i] < i``), ``m`` constraint rows on random nodes: patterns.
+
+    Row ``q`` is moved by the path from the root to its node, and two
+    coordinates are coupled where some row's path holds both (the exact
+    method's Lagrangian Hessian on a kinematic tree).
+    """
+    parent = [-1] + [int(rng.integers(0, i)) for i in range(1, rank)]
+    g = np.zeros((m, rank), dtype=bool)
+    for q in range(m):
+        v = int(rng.integers(0, rank))
+        while v >= 0:
+            g[q, v] = True
+            v = parent[v]
+    hz = (g.T.astype(int) @ g.astype(int)) > 0
+    np.fill_diagonal(hz, True)
+    return hz, g
+
+
+def execute(plan, k):
+    """The plan's factor of ``k`` (dense, symmetric), computed in NumPy from the plan's lists."""
+    p = unpack(plan)
+    rank = int(p["rank"])
+    lx = k.ravel()[p["ent_src"]].astype(float)
+    for j in range(rank):
+        for e in range(p["col_ptr"][j], p["col_ptr"][j + 1]):
+            u = slice(p["upd_ptr"][e], p["upd_ptr"][e + 1])
+            lx[e] -= np.sum(lx[p["upd_a"][u]] * lx[p["upd_b"][u]])
+            d = p["col_ptr"][j]
+            lx[e] = np.sqrt(lx[e]) if e == d else lx[e] / lx[d]
+    out = np.zeros((rank, rank))
+    cols = np.repeat(np.arange(rank), np.diff(p["col_ptr"]))
+    out[p["ent_row"], cols] = lx
+    return out, p["perm"]
+
+
+@given(seed=st.integers(0, 2**32 - 1), rank=st.integers(1, 30), m=st.integers(1, 8))
+def test_a_tree_is_eliminated_without_fill_and_the_factor_is_numpys(seed, rank, m):
+    rng = np.random.default_rng(seed)
+    hz, g = tree_problem(rng, rank, m)
+    plan = elimination_plan(hz, g)
+    p = unpack(plan)
+    assert sorted(p["perm"].tolist()) == list(range(rank))
+    # no fill: the factor's lower triangle has exactly the pattern's entries
+    assert int(p["nnz"]) == (np.count_nonzero(hz) + rank) // 2
+    a = rng.normal(size=(rank, rank))
+    k = np.where(hz, a @ a.T, 0.0) + rank * np.eye(rank)  # diagonally dominant on the pattern: PD
+    got, perm = execute(plan, k)
+    ref = np.linalg.cholesky(k[np.ix_(perm, perm)])
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+
+
+def test_minimum_degree_fills_a_cycle_once():
+    # a 4-cycle 0-1-2-3-0: eliminating any vertex couples its two neighbours, then nothing more
+    adjacency = [{1, 3}, {0, 2}, {1, 3}, {0, 2}]
+    order, columns = minimum_degree(adjacency)
+    assert sorted(order) == [0, 1, 2, 3]
+    assert sum(len(c) for c in columns) == 5  # 4 edges + 1 fill
+
+
+def test_the_reach_of_each_solve_covers_its_nonzeros(rng):
+    hz, g = tree_problem(rng, 25, 6)
+    plan = elimination_plan(hz, g)
+    p = unpack(plan)
+    a = rng.normal(size=(25, 25))
+    k = np.where(hz, a @ a.T, 0.0) + 25 * np.eye(25)
+    fac, perm = execute(plan, k)
+    for q in range(6):
+        rhs = np.where(g[q, perm], rng.normal(size=25), 0.0)
+        x = np.linalg.solve(fac, rhs)
+        reach = p["reach_col"][p["reach_ptr"][q] : p["reach_ptr"][q + 1]]
+        outside = np.setdiff1d(np.arange(25), reach)
+        assert np.all(x[outside] == 0.0)
+
+
+# ---------------------------------------------------------------------------- the kernel
+
+
+def blocked(x):
+    """``(n, *shape)`` postures to the kernels' layout: entry ``i`` of posture ``b`` at ``i * BLOCK + b``."""
+    from rectipose.rectify._kernels import BLOCK
+
+    n = x.shape[0]
+    flat = x.reshape(n, -1)
+    out = np.zeros((flat.shape[1], BLOCK))
+    out[:, :n] = flat.T
+    return out.ravel()
+
+
+def unblocked(x, n, shape):
+    from rectipose.rectify._kernels import BLOCK
+
+    return x.reshape(-1, BLOCK)[:, :n].T.reshape((n, *shape))
+
+
+def run_step(hz, g, z, c, plan):
+    """``_augmented_step`` on postures ``(n, ...)``: dz, lam, the certified slots, the return value."""
+    k = pytest.importorskip("rectipose.rectify._kernels")
+    B = k.BLOCK
+    n, m, rank = g.shape
+    gram = g @ np.swapaxes(g, 1, 2)
+    gl = np.linalg.cholesky(gram)
+    idx = np.arange(m)
+    gl[:, idx, idx] = 1.0 / gl[:, idx, idx]  # the kernels' factors hold reciprocal pivots
+    nnz = int(plan[2])
+    args = dict(
+        HZ=blocked(hz),
+        G=blocked(g),
+        GR=blocked(gram),
+        GL=blocked(gl),
+        CC=blocked(c),
+        Z=blocked(z),
+        KX=np.empty(nnz * B),
+        LX=np.empty(nnz * B),
+        XQ=np.zeros(m * rank * B),
+        YP=np.empty(rank * B),
+        RHO=np.empty(B),
+        SHF=np.empty(B),
+        SG=np.empty(m * m * B),
+        SGL=np.empty(m * m * B),
+        OKA=np.empty(B),
+        ZERO=np.zeros(B),
+        ACC=np.empty(B),
+        DZ=np.full(rank * B, np.nan),
+        LAMN=np.full(m * B, np.nan),
+        ST=np.full(B, k.ACTIVE),
+    )
+    out = k._augmented_step(n, m, rank, plan, *args.values())
+    ok = args["OKA"][:n] > 0.5
+    return unblocked(args["DZ"], n, (rank,)), unblocked(args["LAMN"], n, (m,)), ok, out
+
+
+def reduced_min_eig(hz, g):
+    m = g.shape[1]
+    null = np.linalg.svd(g, full_matrices=True)[2][:, m:, :]
+    red = null @ hz @ np.swapaxes(null, 1, 2)
+    return np.linalg.eigvalsh(red)[:, 0], np.abs(np.diagonal(red, axis1=1, axis2=2)).max(axis=1)
+
+
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    rank=st.integers(4, 30),
+    m=st.integers(1, 6),
+    scale=st.sampled_from([0.1, 1.0, 3.0]),
+)
+def test_the_sparse_step_solves_the_kkt_system_where_it_proves_convexity(seed, rank, m, scale):
+    """Where the step certifies a slot, its reduced Hessian is convex by the reference's test with the
+    kernels' margin, and ``dz``, ``lam`` solve ``[HZ G^T; G 0] [dz; lam] = [-z; -c]``."""
+    rng = np.random.default_rng(seed)
+    m = min(m, rank - 1)
+    hz_pat, g_pat = tree_problem(rng, rank, m)
+    plan = elimination_plan(hz_pat, g_pat)
+    n = 9
+    g = np.where(g_pat, rng.normal(size=(n, m, rank)), 0.0)
+    a = rng.normal(size=(n, rank, rank)) * scale
+    hz = np.eye(rank) + np.where(hz_pat, a + np.swapaxes(a, 1, 2), 0.0) / np.sqrt(rank)
+    z, c = rng.normal(size=(n, rank)), rng.normal(size=(n, m))
+    sv = np.linalg.svd(g, compute_uv=False)
+    assume(np.all(sv[:, -1] > 1e-3 * sv[:, 0]))  # rows of full rank (the kernel's callers ensure it)
+    dz, lam, ok, out = run_step(hz, g, z, c, plan)
+    eig, top = reduced_min_eig(hz, g)
+    assert np.all(eig[ok] > 1e-8 + 1e-10 * (1.0 + top[ok]))  # sound: never certifies a flat or concave one
+    assert out == np.count_nonzero(~ok)  # the slots the caller must take the dense step for
+    kkt = np.zeros((n, rank + m, rank + m))
+    kkt[:, :rank, :rank] = hz
+    kkt[:, :rank, rank:] = np.swapaxes(g, 1, 2)
+    kkt[:, rank:, :rank] = g
+    sol = np.linalg.solve(kkt, np.concatenate([-z, -c], axis=1)[..., None])[..., 0]
+    check = ok
+    if out == 0:
+        scale_dz = 1.0 + np.abs(sol[:, :rank]).max(axis=1)
+        err = np.abs(dz - sol[:, :rank]).max(axis=1) / scale_dz
+        assert np.all(err[check] < 1e-8), err[check].max()
+        err_l = np.abs(lam - sol[:, rank:]).max(axis=1) / (1.0 + np.abs(sol[:, rank:]).max(axis=1))
+        assert np.all(err_l[check] < 1e-8), err_l[check].max()
+    if scale == 0.1:
+        assert ok.all()  # HZ within 0.1-ish of I: positive definite, so is K
+
+
+def test_the_sparse_step_does_not_certify_a_concave_reduced_hessian(rng):
+    rank, m, n = 12, 3, 6
+    _, g_pat = tree_problem(rng, rank, m)
+    g = np.where(g_pat, rng.normal(size=(n, m, rank)), 0.0)
+    null = np.linalg.svd(g, full_matrices=True)[2][:, m:, :]
+    # HZ = I - 2 v v^T along a null-space direction: the reduced Hessian has eigenvalue -1
+    v = null[:, 0, :]
+    hz = np.eye(rank) - 2.0 * v[:, :, None] * v[:, None, :]
+    hz_pat = np.ones((rank, rank), dtype=bool)  # (v is dense)
+    plan = elimination_plan(hz_pat, g_pat)
+    z, c = rng.normal(size=(n, rank)), rng.normal(size=(n, m))
+    _, _, ok, out = run_step(hz, g, z, c, plan)
+    assert not ok.any()
+    assert out == n
