@@ -732,17 +732,57 @@ def _kernel_args(kernels: Any, prep: _Prepared, method: str, dim: int, max_iter:
         return kernels.paper_rows, (tol_user, RELATIVE_TOL) + shared
     # where a kernel may be generated for the linkage, the generic kernel computes what the
     # generated one does, bit for bit: the full factor, and the range-space step where Gershgorin
-    # certifies convexity. Elsewhere the marginal factor, and the null-space step for every row
-    # (it decides the same: the certificate implies its convexity test)
+    # certifies convexity. Elsewhere the marginal factor, and the sparse step of the augmented
+    # Hessian (``_elimination``), with the null-space step where it proves nothing
     certify = desc.serial and prep.point_axes is None
     cov = prep.cov
     if certify:
         rank, nonzeros, diagonal = cov.factor.shape[1], cov.factor_nonzeros, cov.factor_diagonal
+        plan = _NO_PLAN
     else:
         moving = desc.moves[prep.point_idx].any(axis=0)
         rank, nonzeros, diagonal = _marginal_factor(cov, moving, len(prep.rows))
-    middle = (tol_user, RELATIVE_TOL, KKT_TOL, rank, *nonzeros, diagonal, certify)
+        plan = _plan(desc.moves, prep.point_idx, prep.rows, rank, nonzeros)
+    middle = (tol_user, RELATIVE_TOL, KKT_TOL, rank, *nonzeros, diagonal, certify, plan)
     return kernels.exact_rows, middle + shared
+
+
+_NO_PLAN = np.zeros(0, dtype=np.int64)
+_plans: dict[bytes, np.ndarray] = {}
+
+
+def _plan(
+    moves: np.ndarray, point_idx: np.ndarray, rows: np.ndarray, rank: int, nonzeros: tuple
+) -> np.ndarray:
+    """The elimination plan of the exact kernel's sparse step (``_elimination``), cached.
+
+    Its pattern: ``HZ = I + L^T H L`` couples two whitened coordinates where
+    some constrained point is moved by a coordinate of each column of ``L``;
+    ``G = J L`` is nonzero where a row's point is moved by one of a column's.
+    An empty plan where there is no null space (``rank`` at most the rows).
+    """
+    from ._elimination import elimination_plan
+
+    l_row, l_col, _ = nonzeros
+    m = len(rows)
+    if rank <= m:
+        return _NO_PLAN
+    arrays = [np.ascontiguousarray(a, dtype=np.int64) for a in (moves, point_idx, rows, l_row, l_col)]
+    key = np.array([rank, *(d for a in arrays for d in (a.ndim, *a.shape))], dtype=np.int64).tobytes()
+    key += b"".join(a.tobytes() for a in arrays)
+    hit = _plans.get(key)
+    if hit is None:
+        moved = np.asarray(moves)[np.asarray(point_idx)] != 0  # (points, dof)
+        used = np.zeros((moved.shape[1], rank), dtype=np.int64)
+        used[l_row, l_col] = 1
+        coupled = (moved.T.astype(np.int64) @ moved.astype(np.int64)) > 0
+        hz = (used.T @ coupled.astype(np.int64) @ used) > 0
+        g = (moved[np.asarray(rows)[:, 0]].astype(np.int64) @ used) > 0
+        hit = elimination_plan(hz, g)
+        if len(_plans) >= _MAX_COVARIANCES:
+            _plans.clear()
+        _plans[key] = hit
+    return hit
 
 
 def _column_groups(fac: np.ndarray) -> list[np.ndarray]:
