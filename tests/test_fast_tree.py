@@ -202,6 +202,30 @@ def test_whole_body_both_hands_and_feet(rng, method, full):
     assert_same(got, ref, body)
 
 
+@pytest.mark.parametrize("full", [False, True], ids=["diagonal", "full"])
+def test_a_posture_alone_gets_the_bits_it_gets_in_a_batch(rng, full):
+    """The exact kernel's one-posture block (its sparse step in scalar statements) and a full
+    block's lanes compute the same bits: a posture's answer does not depend on its batch."""
+    body = models.whole_body()
+    sd = np.where(body.is_slide, 20.0, 0.15)
+    corr = 0.3 ** np.abs(np.subtract.outer(np.arange(body.dof), np.arange(body.dof)))
+    cov = corr * np.outer(sd, sd) if full else np.diag(sd**2)
+    n = 6
+    theta = np.where(body.is_slide, 0.0, 0.2) + rng.normal(0.0, 1.0, (n, body.dof)) * sd
+    pts = body.forward(theta + rng.normal(0.0, 0.5, theta.shape) * sd)
+    names = ("right_hand", "left_hand", "right_ankle", "left_ankle")
+    target = {p: pts[:, body.point_names.index(p)] for p in names}
+    batch = rectify(body, theta, target, cov, method="exact", backend="numba")
+    assert batch._extra.get("backend") == "numba" and np.all(batch.status == "ok")
+    for i in range(n):
+        one = rectify(
+            body, theta[i], {p: v[i] for p, v in target.items()}, cov, method="exact", backend="numba"
+        )
+        assert one._extra.get("backend") == "numba"
+        np.testing.assert_array_equal(one.theta, batch.theta[i])
+        assert one.iterations == batch.iterations[i]
+
+
 def ill_conditioned_cov(rng, dof, cond):
     """A random rotated covariance with eigenvalues from 1 down to ``1 / cond``."""
     q, _ = np.linalg.qr(rng.normal(size=(dof, dof)))

@@ -2286,6 +2286,9 @@ def _sparse_cholesky(na, rank, col_ptr, ent_row, upd_ptr, upd_a, upd_b, KX, LX, 
     becomes 0 where a pivot is not positive (the reciprocal is 1 there).
     """
     B = BLOCK
+    if na == 1:
+        _sparse_cholesky_one(rank, col_ptr, upd_ptr, upd_a, upd_b, KX, LX, OK, shift[0])
+        return
     for p in range(rank):
         d = col_ptr[p]
         for e in range(d, col_ptr[p + 1]):
@@ -2325,6 +2328,36 @@ def _sparse_cholesky(na, rank, col_ptr, ent_row, upd_ptr, upd_a, upd_b, KX, LX, 
                 Ld = LX[d * B :]
                 for b in range(na):
                     Le[b] = ACC[b] * Ld[b]
+
+
+@njit(cache=_CACHE, fastmath=_FM, _nrt=False)
+def _sparse_cholesky_one(rank, col_ptr, upd_ptr, upd_a, upd_b, KX, LX, OK, shift):
+    """:func:`_sparse_cholesky` of one posture (lane 0), in the same order: the same bits.
+
+    A single call's block is one posture, and a loop per multiply-add would
+    cost its setup each time (most of a one-posture Newton step).
+    """
+    B = BLOCK
+    for p in range(rank):
+        d = col_ptr[p]
+        for e in range(d, col_ptr[p + 1]):
+            acc = KX[e * B]
+            if e == d:
+                acc -= shift
+            u0 = upd_ptr[e]
+            u1 = upd_ptr[e + 1]
+            for u in range(u0, u1 - 3, 4):
+                acc -= (LX[upd_a[u] * B] * LX[upd_b[u] * B] + LX[upd_a[u + 1] * B] * LX[upd_b[u + 1] * B]) + (
+                    LX[upd_a[u + 2] * B] * LX[upd_b[u + 2] * B] + LX[upd_a[u + 3] * B] * LX[upd_b[u + 3] * B]
+                )
+            for u in range(u1 - (u1 - u0) % 4, u1):
+                acc -= LX[upd_a[u] * B] * LX[upd_b[u] * B]
+            if e == d:
+                good = acc > 0.0
+                OK[0] = OK[0] if good else 0.0
+                LX[e * B] = 1.0 / math.sqrt(acc if good else 1.0)
+            else:
+                LX[e * B] = acc * LX[d * B]
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
@@ -2400,6 +2433,9 @@ def _augmented_step(
             ACC[b] = 0.0
         for t in range(gg_ptr[e], gg_ptr[e + 1]):
             q = gg_row[t]
+            if na == 1:  # (one posture: a statement, not a loop; the same bits)
+                ACC[0] += G[(q * rank + ga) * B] * G[(q * rank + gb) * B]
+                continue
             Ga = G[(q * rank + ga) * B :]
             Gb = G[(q * rank + gb) * B :]
             for b in range(na):
@@ -2456,6 +2492,9 @@ def _augmented_step(
             for b in range(na):
                 Xp[b] *= Ld[b]
             for e in range(col_ptr[p] + 1, col_ptr[p + 1]):
+                if na == 1:
+                    Xq[ent_row[e] * B] -= LX[e * B] * Xp[0]
+                    continue
                 Xi = Xq[ent_row[e] * B :]
                 Le = LX[e * B :]
                 for b in range(na):
@@ -2471,6 +2510,9 @@ def _augmented_step(
                 So[b] = 0.0
             for t in range(pair_ptr[k], pair_ptr[k + 1]):
                 p = pair_idx[t]
+                if na == 1:
+                    So[0] += X1[p * B] * X2[p * B]
+                    continue
                 X1p = X1[p * B :]
                 X2p = X2[p * B :]
                 for b in range(na):
