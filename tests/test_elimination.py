@@ -205,3 +205,96 @@ def test_the_sparse_step_does_not_certify_a_concave_reduced_hessian(rng):
     _, _, ok, out = run_step(hz, g, z, c, plan)
     assert not ok.any()
     assert out == n
+
+
+def factor_lanes(plan, k):
+    """The kernel's factor of the ``(n, rank, rank)`` matrices ``k`` (``LX``, reciprocal pivots), blocked."""
+    kern = pytest.importorskip("rectipose.rectify._kernels")
+    p = unpack(plan)
+    n = k.shape[0]
+    kx = blocked(k.reshape(n, -1)[:, p["ent_src"]])
+    lx = np.empty_like(kx)
+    ok = np.ones(kern.BLOCK)
+    args = (p["col_ptr"], p["ent_row"], p["upd_ptr"], p["upd_a"], p["upd_b"], kx, lx, ok)
+    kern._sparse_cholesky(n, int(p["rank"]), *args, np.zeros(kern.BLOCK), np.empty(kern.BLOCK))
+    return lx, ok[:n] > 0.5
+
+
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    rank=st.integers(1, 30),
+    m=st.integers(1, 6),
+    cond=st.sampled_from([1, 3, 6]),
+)
+def test_the_inverse_bound_bounds_the_factors_inverse(seed, rank, m, cond):
+    """``YMAX * XMAX >= |L^-1|_2^2 = 1 / lambda_min(K)`` for SPD ``K`` on a tree's pattern, conditioned
+    up to ``10^cond``; one posture alone gets the bits it gets in a batch."""
+    kern = pytest.importorskip("rectipose.rectify._kernels")
+    B = kern.BLOCK
+    rng = np.random.default_rng(seed)
+    hz, g = tree_problem(rng, rank, m)
+    plan = elimination_plan(hz, g)
+    p = unpack(plan)
+    n = 7
+    a = np.where(hz, rng.normal(size=(n, rank, rank)), 0.0)
+    k = a @ np.swapaxes(a, 1, 2)  # PSD, with fill where the pattern has none: keep the pattern's part
+    k = np.where(hz, k, 0.0) + np.eye(rank) * (np.abs(k).sum(axis=2, keepdims=True) + 10.0**-cond)
+    lx, ok = factor_lanes(plan, k)
+    assert ok.all()
+    y, x = np.empty(rank * B), np.empty(rank * B)
+    ymax, xmax = np.empty(B), np.empty(B)
+    args = (int(p["rank"]), p["col_ptr"], p["ent_row"], lx, y, x)
+    kern._inverse_bound(n, *args, ymax, xmax)
+    lam_min = np.linalg.eigvalsh(k)[:, 0]
+    assert np.all(ymax[:n] * xmax[:n] * (1.0 + 1e-9) >= 1.0 / lam_min)  # (eigvalsh's rounding)
+    for i in range(n):
+        one = factor_lanes(plan, k[i : i + 1])[0]
+        y1, x1 = np.empty(2), np.empty(2)
+        kern._inverse_bound(1, int(p["rank"]), p["col_ptr"], p["ent_row"], one, y, x, y1, x1)
+        assert (y1[0], x1[0]) == (ymax[i], xmax[i])
+
+
+def test_a_nearly_flat_reduced_hessian_is_proven_by_the_shifted_factor():
+    """Where the inverse bound is too loose to prove ``lambda_min(K) > s``, the factor of ``K - s I``
+    decides: a reduced Hessian whose smallest eigenvalue is 1.2 s (``s``: the kernel's shift, about
+    1.3e-8) is certified and the step solves the KKT system."""
+    kern = pytest.importorskip("rectipose.rectify._kernels")
+    B = kern.BLOCK
+    rng = np.random.default_rng(1)
+    rank, m, n = 12, 3, 4
+    _, g_pat = tree_problem(rng, rank, m)
+    g = np.where(g_pat, rng.normal(size=(n, m, rank)), 0.0)
+    v = np.linalg.svd(g, full_matrices=True)[2][:, m, :]  # a null-space direction
+
+    def problem(eps):
+        """``HZ = I - (1 - eps) v v^T`` (reduced eigenvalue ``eps``), the kernel's ``rho``, ``s``, ``K``."""
+        hz = np.eye(rank) - (1.0 - eps)[:, None, None] * v[:, :, None] * v[:, None, :]
+        gram = g @ np.swapaxes(g, 1, 2)
+        pivots = np.diagonal(np.linalg.cholesky(gram), axis1=1, axis2=2)
+        rho = (1.0 + np.abs(np.diagonal(hz, axis1=1, axis2=2)).max(axis=1)) / (pivots**2).min(axis=1)
+        trace = np.trace(gram, axis1=1, axis2=2)
+        shift = 1e-8 + 1e-10 * (1.0 + np.sqrt((hz**2).sum(axis=(1, 2))) + rho * trace)
+        return hz, shift, hz + rho[:, None, None] * (np.swapaxes(g, 1, 2) @ g)
+
+    _, shift, _ = problem(np.full(n, 1e-8))
+    hz, shift, k = problem(1.2 * shift)
+    plan = elimination_plan(np.ones((rank, rank), dtype=bool), g_pat)
+    eig, _ = reduced_min_eig(hz, g)
+    np.testing.assert_allclose(eig, 1.2 * shift, rtol=1e-3)
+    # the bound alone does not prove lambda_min(K) > s here, but K - s I is positive definite
+    p = unpack(plan)
+    lx, _ = factor_lanes(plan, k)
+    y, x, ymax, xmax = np.empty(rank * B), np.empty(rank * B), np.empty(B), np.empty(B)
+    kern._inverse_bound(n, rank, p["col_ptr"], p["ent_row"], lx, y, x, ymax, xmax)
+    assert np.all(shift * ymax[:n] * xmax[:n] > 1.0)
+    assert np.all(np.linalg.eigvalsh(k)[:, 0] > 1.1 * shift)
+    z, c = rng.normal(size=(n, rank)), rng.normal(size=(n, m))
+    dz, lam, ok, out = run_step(hz, g, z, c, plan)
+    assert ok.all() and out == 0
+    kkt = np.zeros((n, rank + m, rank + m))
+    kkt[:, :rank, :rank] = hz
+    kkt[:, :rank, rank:] = np.swapaxes(g, 1, 2)
+    kkt[:, rank:, :rank] = g
+    sol = np.linalg.solve(kkt, np.concatenate([-z, -c], axis=1)[..., None])[..., 0]
+    scale = np.abs(sol[:, :rank]).max()
+    np.testing.assert_allclose(dz, sol[:, :rank], rtol=0, atol=1e-6 * scale)

@@ -1989,20 +1989,6 @@ def _store_rows(
         count += 1 if ST[b] == DONE else 0
     if count == 0:
         return
-    for b in range(n):
-        D[b] = 0.0
-        D[B + b] = 0.0
-    cur = -1
-    for e in range(w_row.shape[0]):
-        if w_row[e] != cur:
-            for b in range(n):
-                D[b] += D[B + b] * D[B + b]
-                D[B + b] = 0.0
-            cur = w_row[e]
-        w = w_val[e]
-        o = w_col[e] * B
-        for b in range(n):
-            D[B + b] += w * (TH[o + b] - TH0[o + b])
     npts = pts_out.shape[1]
     for b in range(n):
         if ST[b] == DONE:
@@ -2014,7 +2000,19 @@ def _store_rows(
                     pts_out[r, p, x] = P[(3 * p + x) * B + b]
             it_out[r] = np.int64(IT[b])
             res_out[r] = MISS[b]
-            dist_out[r] = math.sqrt(D[b] + D[B + b] * D[B + b])
+            # the distance of this slot only (a full covariance has dof^2 / 2 weights), in
+            # :func:`_store_block`'s order: the same bits
+            done = 0.0
+            part = 0.0
+            cur = -1
+            for e in range(w_row.shape[0]):
+                if w_row[e] != cur:
+                    done += part * part
+                    part = 0.0
+                    cur = w_row[e]
+                o = w_col[e] * B + b
+                part += w_val[e] * (TH[o] - TH0[o])
+            dist_out[r] = math.sqrt(done + part * part)
             state_out[r] = 0
 
 
@@ -2361,15 +2359,87 @@ def _sparse_cholesky_one(rank, col_ptr, upd_ptr, upd_a, upd_b, KX, LX, OK, shift
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
+def _inverse_bound(na, rank, col_ptr, ent_row, LX, Y, X, YMAX, XMAX):
+    """``YMAX * XMAX >= |L^-1|_inf |L^-1|_1 >= |L^-1|_2^2`` for the plan's factor ``LX``.
+
+    With the comparison matrix ``M`` (``|L_ii|`` on the diagonal, ``-|L_ij|``
+    below it), ``|L^-1| <= M^-1`` entrywise, so ``|L^-1|_inf <= max(M^-1 e)``
+    and ``|L^-1|_1 <= max(M^-T e)`` (Higham, *Accuracy and Stability of
+    Numerical Algorithms*, section 8.3): two triangular solves, every term
+    positive. ``Y``, ``X``: ``rank`` rows each.
+    """
+    B = BLOCK
+    if na == 1:
+        for p in range(rank):
+            Y[p * B] = 1.0
+        ymax = 0.0
+        for p in range(rank):
+            d = col_ptr[p]
+            y = Y[p * B] * LX[d * B]
+            ymax = max(ymax, y)
+            for e in range(d + 1, col_ptr[p + 1]):
+                Y[ent_row[e] * B] += abs(LX[e * B]) * y
+        xmax = 0.0
+        for p in range(rank - 1, -1, -1):
+            d = col_ptr[p]
+            acc = 1.0
+            for e in range(d + 1, col_ptr[p + 1]):
+                acc += abs(LX[e * B]) * X[ent_row[e] * B]
+            x = acc * LX[d * B]
+            X[p * B] = x
+            xmax = max(xmax, x)
+        YMAX[0] = ymax
+        XMAX[0] = xmax
+        return
+    for b in range(na):
+        YMAX[b] = 0.0
+        XMAX[b] = 0.0
+    for p in range(rank):
+        Yp = Y[p * B :]
+        for b in range(na):
+            Yp[b] = 1.0
+    for p in range(rank):
+        d = col_ptr[p]
+        Yp = Y[p * B :]
+        Ld = LX[d * B :]
+        for b in range(na):
+            y = Yp[b] * Ld[b]
+            Yp[b] = y
+            YMAX[b] = max(YMAX[b], y)
+        for e in range(d + 1, col_ptr[p + 1]):
+            Yi = Y[ent_row[e] * B :]
+            Le = LX[e * B :]
+            for b in range(na):
+                Yi[b] += abs(Le[b]) * Yp[b]
+    for p in range(rank - 1, -1, -1):
+        d = col_ptr[p]
+        Xp = X[p * B :]
+        for b in range(na):
+            Xp[b] = 1.0
+        for e in range(d + 1, col_ptr[p + 1]):
+            Xi = X[ent_row[e] * B :]
+            Le = LX[e * B :]
+            for b in range(na):
+                Xp[b] += abs(Le[b]) * Xi[b]
+        Ld = LX[d * B :]
+        for b in range(na):
+            x = Xp[b] * Ld[b]
+            Xp[b] = x
+            XMAX[b] = max(XMAX[b], x)
+
+
+@njit(cache=_CACHE, fastmath=_FM, _nrt=False)
 def _augmented_step(
     na, m, rank, plan, HZ, G, GR, GL, CC, Z, KX, LX, XQ, YP, RHO, SHF, SG, SGL, OKA, ZERO, ACC, DZ, LAMN, ST
 ):
     """Newton's step from the sparse factor of ``K = HZ + rho G^T G`` (``_elimination``'s plan).
 
-    A factor of ``K - s I`` with ``s`` above the reference's convexity threshold
+    ``lambda_min(K) > s``, with ``s`` above the reference's convexity threshold
     and its margin (``s`` bounds ``|RR_ii|`` by ``|HZ|_F``, and the factor's
-    rounding by ``rho |G|_F^2``) proves the reduced Hessian convex (Finsler:
-    ``Z^T K Z`` is the reduced Hessian). Then the KKT system is solved with
+    rounding by ``rho |G|_F^2``), proves the reduced Hessian convex (Finsler:
+    ``Z^T K Z`` is the reduced Hessian). ``K``'s factor ``L`` and a bound on
+    ``|L^-1|_2^2`` (:func:`_inverse_bound`) prove it; where that bound is too
+    loose, a factor of ``K - s I`` decides. Then the KKT system is solved with
     ``K``'s factor (``K dz + G^T lam = -z - rho G^T c``, ``G dz = -c``: the same
     ``dz`` and ``lam`` as with ``HZ``) through the ``m x m`` Schur complement
     ``G K^-1 G^T``. ``rho = (1 + max |HZ_ii|) / min pivot^2`` of ``G G^T``.
@@ -2443,14 +2513,30 @@ def _augmented_step(
         He = HZ[src * B :]
         for b in range(na):
             Ke[b] = He[b] + RHO[b] * ACC[b]
+    # K's factor, and 1 / lambda_min(K) <= |L^-1|_1 |L^-1|_inf <= the comparison-matrix bound
     _fill_rows(na, 1, OKA, 1.0)
-    _sparse_cholesky(na, rank, col_ptr, ent_row, upd_ptr, upd_a, upd_b, KX, LX, OKA, SHF, ACC)
+    _sparse_cholesky(na, rank, col_ptr, ent_row, upd_ptr, upd_a, upd_b, KX, LX, OKA, ZERO, ACC)
+    _inverse_bound(na, rank, col_ptr, ent_row, LX, YP, XQ, ACC, LAMN)
     uncertain = 0
+    loose = 0
     for b in range(na):
-        uncertain += 1 if (ST[b] == ACTIVE) & ~(OKA[b] > 0.5) else 0
+        active = ST[b] == ACTIVE
+        good = OKA[b] > 0.5
+        proven = good & (SHF[b] * (ACC[b] * LAMN[b]) * (1.0 + 1e-12) < 1.0)
+        uncertain += 1 if active & ~good else 0
+        loose += 1 if active & good & ~proven else 0
+        OKA[b] = 1.0 if proven else 0.0
     if uncertain > 0:
         return uncertain
-    _sparse_cholesky(na, rank, col_ptr, ent_row, upd_ptr, upd_a, upd_b, KX, LX, OKA, ZERO, ACC)
+    if loose > 0:
+        # where the bound is loose, a factor of K - s I decides, and K's is made again
+        _fill_rows(na, 1, OKA, 1.0)
+        _sparse_cholesky(na, rank, col_ptr, ent_row, upd_ptr, upd_a, upd_b, KX, LX, OKA, SHF, ACC)
+        for b in range(na):
+            uncertain += 1 if (ST[b] == ACTIVE) & ~(OKA[b] > 0.5) else 0
+        if uncertain > 0:
+            return uncertain
+        _sparse_cholesky(na, rank, col_ptr, ent_row, upd_ptr, upd_a, upd_b, KX, LX, OKA, ZERO, ACC)
     # the right-hand side -z - rho G^T c, in the order of elimination, and L y = it
     for p in range(rank):
         a = perm[p]
