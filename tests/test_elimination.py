@@ -298,3 +298,28 @@ def test_a_nearly_flat_reduced_hessian_is_proven_by_the_shifted_factor():
     sol = np.linalg.solve(kkt, np.concatenate([-z, -c], axis=1)[..., None])[..., 0]
     scale = np.abs(sol[:, :rank]).max()
     np.testing.assert_allclose(dz, sol[:, :rank], rtol=0, atol=1e-6 * scale)
+
+
+@given(seed=st.integers(0, 2**32 - 1), rank=st.integers(2, 30), m=st.integers(1, 8))
+def test_the_plans_gram_matrix_has_the_dense_ones_bits(seed, rank, m):
+    """``G G^T`` over the columns two rows share is the dense sum bit for bit (the skipped products
+    are exact zeros), in a block and one posture alone; and it is NumPy's to rounding."""
+    kern = pytest.importorskip("rectipose.rectify._kernels")
+    B = kern.BLOCK
+    rng = np.random.default_rng(seed)
+    hz, g_pat = tree_problem(rng, rank, m)
+    plan = elimination_plan(hz, g_pat)
+    n = 9
+    g = np.where(g_pat, rng.normal(size=(n, m, rank)), 0.0)
+    gb = blocked(g)
+    dense, sparse, alone = (np.zeros(m * m * B) for _ in range(3))
+    kern._gram(n, m, rank, gb, dense)
+    kern._gram_plan(n, m, rank, gb, sparse, plan)
+    lower = np.tril_indices(m)
+    got = unblocked(sparse, n, (m, m))[:, lower[0], lower[1]]
+    np.testing.assert_array_equal(got, unblocked(dense, n, (m, m))[:, lower[0], lower[1]])
+    ref = (g @ np.swapaxes(g, 1, 2))[:, lower[0], lower[1]]
+    np.testing.assert_allclose(got, ref, rtol=1e-13, atol=1e-13 * np.abs(ref).max())
+    for i in range(n):
+        kern._gram_plan(1, m, rank, blocked(g[i : i + 1]), alone, plan)
+        np.testing.assert_array_equal(unblocked(alone, 1, (m, m))[0][lower], got[i])

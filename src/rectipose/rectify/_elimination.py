@@ -16,8 +16,9 @@ elimination (minimum degree, which finds the leaves-first order on trees), the
 factor's pattern, and the lists of operations the kernel
 (``_kernels._augmented_step``) runs: the factor's entries and the products
 that update them, the constraint rows that feed ``G^T G`` at each entry, the
-columns that a triangular solve with each row of ``G`` reaches, and the
-entries that two such solves share. It is written in NumPy and sets (no Numba:
+columns that a triangular solve with each row of ``G`` reaches, the
+entries that two such solves share, and the columns two rows of ``G`` share
+(for ``G G^T``). It is written in NumPy and sets (no Numba:
 it runs once per linkage, in microseconds to milliseconds) and packed into one
 ``int64`` array, so the kernel has one signature for every linkage.
 
@@ -46,6 +47,8 @@ ARRAYS = (
     "reach_col",
     "pair_ptr",  # (m (m + 1) / 2 + 1,) the rows two solves share, for pair (q1 >= q2) in order
     "pair_idx",
+    "gram_ptr",  # (m (m + 1) / 2 + 1,) the columns of G two rows share, for pair (q1 >= q2) in order
+    "gram_col",
 )
 HEADER = 3 + 2 * len(ARRAYS)
 
@@ -161,6 +164,11 @@ def elimination_plan(hz_pattern: np.ndarray, g_pattern: np.ndarray) -> np.ndarra
         for q2 in range(q1 + 1):
             pair_idx.extend(sorted(reach[q1] & reach[q2]))
             pair_ptr.append(len(pair_idx))
+    gram_ptr, gram_col = [0], []
+    for q1 in range(m):
+        for q2 in range(q1 + 1):
+            gram_col.extend(np.flatnonzero(g_pattern[q1] & g_pattern[q2]).tolist())
+            gram_ptr.append(len(gram_col))
     arrays = {
         "perm": perm,
         "col_ptr": col_ptr,
@@ -175,6 +183,8 @@ def elimination_plan(hz_pattern: np.ndarray, g_pattern: np.ndarray) -> np.ndarra
         "reach_col": reach_col,
         "pair_ptr": pair_ptr,
         "pair_idx": pair_idx,
+        "gram_ptr": gram_ptr,
+        "gram_col": gram_col,
     }
     header = [rank, m, nnz]
     body = []

@@ -895,9 +895,10 @@ def _store_block(
                 D[B + b] = 0.0
             cur = w_row[e]
         w = w_val[e]
-        o = w_col[e] * B
+        THk = TH[w_col[e] * B :]
+        TH0k = TH0[w_col[e] * B :]
         for b in range(n):
-            D[B + b] += w * (TH[o + b] - TH0[o + b])
+            D[B + b] += w * (THk[b] - TH0k[b])
     for b in range(n):
         dist_out[ROW[b]] = math.sqrt(D[b] + D[B + b] * D[B + b])
 
@@ -1497,6 +1498,38 @@ def _gram(n, m, rank, G, GR):
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
+def _gram_plan(n, m, rank, G, GR, plan):
+    """:func:`_gram` over the columns two rows share (``_elimination``'s plan): the same bits.
+
+    The products skipped are exact zeros, which leave a sum unchanged.
+    """
+    B = BLOCK
+    gram_ptr = plan[plan[3 + 26] : plan[3 + 26] + plan[3 + 27]]
+    gram_col = plan[plan[3 + 28] : plan[3 + 28] + plan[3 + 29]]
+    k = 0
+    for r in range(m):
+        for s in range(r + 1):
+            GRo = GR[(r * m + s) * B :]
+            if n == 1:
+                acc = 0.0
+                for u in range(gram_ptr[k], gram_ptr[k + 1]):
+                    t = gram_col[u]
+                    acc += G[(r * rank + t) * B] * G[(s * rank + t) * B]
+                GRo[0] = acc
+                k += 1
+                continue
+            for b in range(n):
+                GRo[b] = 0.0
+            for u in range(gram_ptr[k], gram_ptr[k + 1]):
+                t = gram_col[u]
+                Gr = G[(r * rank + t) * B :]
+                Gs = G[(s * rank + t) * B :]
+                for b in range(n):
+                    GRo[b] += Gr[b] * Gs[b]
+            k += 1
+
+
+@njit(cache=_CACHE, fastmath=_FM, _nrt=False)
 def _matvec(n, rows, cols, A, X, OUT):
     """``OUT = A X`` for ``A[(i * cols + j) * BLOCK + b]``."""
     B = BLOCK
@@ -1690,12 +1723,14 @@ def _lagrangian_hessian(n, dof, rank, H, coupled, t_used, l_row, l_col, l_val, l
         return
     # T = H L (dof x rank); a coordinate that moves no constrained point has a zero row of H
     for k in range(dof):
+        if coupled[k, k] == 0:
+            continue
         for s in range(rank):
+            if t_used[k, s] == 0:
+                continue  # never written, never read
             To = T[(k * rank + s) * B :]
             for b in range(n):
                 To[b] = 0.0
-        if coupled[k, k] == 0:
-            continue
         for e in range(l_row.shape[0]):
             if coupled[k, l_row[e]] == 0:
                 continue  # a zero entry of H
@@ -1989,6 +2024,40 @@ def _store_rows(
         count += 1 if ST[b] == DONE else 0
     if count == 0:
         return
+    # the distances (a full covariance has dof^2 / 2 weights) in :func:`_store_block`'s order, the
+    # same bits: for the block, or for the finished slots alone where they are few
+    if 8 * count >= n:
+        for b in range(n):
+            D[b] = 0.0
+            D[B + b] = 0.0
+        cur = -1
+        for e in range(w_row.shape[0]):
+            if w_row[e] != cur:
+                for b in range(n):
+                    D[b] += D[B + b] * D[B + b]
+                    D[B + b] = 0.0
+                cur = w_row[e]
+            w = w_val[e]
+            THk = TH[w_col[e] * B :]
+            TH0k = TH0[w_col[e] * B :]
+            for b in range(n):
+                D[B + b] += w * (THk[b] - TH0k[b])
+        for b in range(n):
+            D[b] = D[b] + D[B + b] * D[B + b]
+    else:
+        for b in range(n):
+            if ST[b] == DONE:
+                done = 0.0
+                part = 0.0
+                cur = -1
+                for e in range(w_row.shape[0]):
+                    if w_row[e] != cur:
+                        done += part * part
+                        part = 0.0
+                        cur = w_row[e]
+                    o = w_col[e] * B + b
+                    part += w_val[e] * (TH[o] - TH0[o])
+                D[b] = done + part * part
     npts = pts_out.shape[1]
     for b in range(n):
         if ST[b] == DONE:
@@ -2000,19 +2069,7 @@ def _store_rows(
                     pts_out[r, p, x] = P[(3 * p + x) * B + b]
             it_out[r] = np.int64(IT[b])
             res_out[r] = MISS[b]
-            # the distance of this slot only (a full covariance has dof^2 / 2 weights), in
-            # :func:`_store_block`'s order: the same bits
-            done = 0.0
-            part = 0.0
-            cur = -1
-            for e in range(w_row.shape[0]):
-                if w_row[e] != cur:
-                    done += part * part
-                    part = 0.0
-                    cur = w_row[e]
-                o = w_col[e] * B + b
-                part += w_val[e] * (TH[o] - TH0[o])
-            dist_out[r] = math.sqrt(done + part * part)
+            dist_out[r] = math.sqrt(D[b])
             state_out[r] = 0
 
 
@@ -3121,7 +3178,10 @@ def exact_rows(
             _constraint(na, P, TG, point_idx, rows, CC, MISS)
             _point_jacobians(na, P, W, lever, slide, moves, point_idx, J3)
             _whiten(na, m, dof, rank, rows, point_idx, moves, J3, l_row, l_col, l_val, l_diag, G)
-            _gram(na, m, rank, G, GR)
+            if sparse:
+                _gram_plan(na, m, rank, G, GR, plan)
+            else:
+                _gram(na, m, rank, G, GR)
             _fill_rows(na, one, OK, 1.0)
             _cholesky(na, m, GR, GL, OK, ZERO, ACC)
             _rcond_bound(na, m, GR, GL, OK, RB)
