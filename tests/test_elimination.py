@@ -126,6 +126,7 @@ def run_step(hz, g, z, c, plan):
         Z=blocked(z),
         KX=np.empty(nnz * B),
         LX=np.empty(nnz * B),
+        LS=np.empty(nnz * B),
         XQ=np.zeros(m * rank * B),
         YP=np.empty(rank * B),
         RHO=np.empty(B),
@@ -257,7 +258,7 @@ def test_the_inverse_bound_bounds_the_factors_inverse(seed, rank, m, cond):
 def test_a_nearly_flat_reduced_hessian_is_proven_by_the_shifted_factor():
     """Where the inverse bound is too loose to prove ``lambda_min(K) > s``, the factor of ``K - s I``
     decides: a reduced Hessian whose smallest eigenvalue is 1.2 s (``s``: the kernel's shift, about
-    1.3e-8) is certified and the step solves the KKT system."""
+    1e-8) is certified and the step solves the KKT system."""
     kern = pytest.importorskip("rectipose.rectify._kernels")
     B = kern.BLOCK
     rng = np.random.default_rng(1)
@@ -273,7 +274,9 @@ def test_a_nearly_flat_reduced_hessian_is_proven_by_the_shifted_factor():
         pivots = np.diagonal(np.linalg.cholesky(gram), axis1=1, axis2=2)
         rho = (1.0 + np.abs(np.diagonal(hz, axis1=1, axis2=2)).max(axis=1)) / (pivots**2).min(axis=1)
         trace = np.trace(gram, axis1=1, axis2=2)
-        shift = 1e-8 + 1e-10 * (1.0 + np.sqrt((hz**2).sum(axis=(1, 2))) + rho * trace)
+        frobenius = np.sqrt((hz**2).sum(axis=(1, 2)))
+        rounding = 4.0 * rank * (rank + 1) * 2.0**-53
+        shift = 1e-8 + 1e-10 * (1.0 + frobenius) + rounding * (frobenius + rho * trace)
         return hz, shift, hz + rho[:, None, None] * (np.swapaxes(g, 1, 2) @ g)
 
     _, shift, _ = problem(np.full(n, 1e-8))

@@ -2487,7 +2487,31 @@ def _inverse_bound(na, rank, col_ptr, ent_row, LX, Y, X, YMAX, XMAX):
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
 def _augmented_step(
-    na, m, rank, plan, HZ, G, GR, GL, CC, Z, KX, LX, XQ, YP, RHO, SHF, SG, SGL, OKA, ZERO, ACC, DZ, LAMN, ST
+    na,
+    m,
+    rank,
+    plan,
+    HZ,
+    G,
+    GR,
+    GL,
+    CC,
+    Z,
+    KX,
+    LX,
+    LS,
+    XQ,
+    YP,
+    RHO,
+    SHF,
+    SG,
+    SGL,
+    OKA,
+    ZERO,
+    ACC,
+    DZ,
+    LAMN,
+    ST,
 ):
     """Newton's step from the sparse factor of ``K = HZ + rho G^T G`` (``_elimination``'s plan).
 
@@ -2534,7 +2558,11 @@ def _augmented_step(
     for b in range(na):
         rho = (1.0 + RHO[b]) * ACC[b]
         RHO[b] = rho if (rho > 0.0) & (rho < 1e300) else 1.0
-    # the shift: the threshold plus the margin times |HZ|_F (a bound on |RR_ii|) and rho |G|_F^2
+    # the shift: the threshold plus the margin times |HZ|_F (a bound on |RR_ii|), plus the rounding
+    # of K's factor, |L L^T - K|_2 <= n gamma_(n+1) |K|_2 (Higham, Accuracy and Stability of Numerical
+    # Algorithms, 2nd ed., theorem 10.5 and |L^T||L| <= n |K|_2), four times over, with
+    # |K|_2 <= |HZ|_F + rho |G|_F^2 (forming K rounds less: m + 1 terms an entry)
+    rounding = 4.0 * rank * (rank + 1) * 1.1102230246251565e-16
     for b in range(na):
         SHF[b] = 0.0  # |HZ|_F^2 over the pattern
         ACC[b] = 0.0  # |G|_F^2, the trace of G G^T
@@ -2549,7 +2577,8 @@ def _augmented_step(
             for b in range(na):
                 SHF[b] += w * (He[b] * He[b])
     for b in range(na):
-        SHF[b] = _CONVEX_EIG + _CONVEX_MARGIN * (1.0 + math.sqrt(SHF[b]) + RHO[b] * ACC[b])
+        norm = math.sqrt(SHF[b]) + RHO[b] * ACC[b]  # >= |K|_2
+        SHF[b] = _CONVEX_EIG + _CONVEX_MARGIN * (1.0 + math.sqrt(SHF[b])) + rounding * norm
     # K's entries
     for e in range(nnz):
         src = ent_src[e]
@@ -2586,14 +2615,13 @@ def _augmented_step(
     if uncertain > 0:
         return uncertain
     if loose > 0:
-        # where the bound is loose, a factor of K - s I decides, and K's is made again
+        # where the bound is loose, a factor of K - s I (into LS) decides
         _fill_rows(na, 1, OKA, 1.0)
-        _sparse_cholesky(na, rank, col_ptr, ent_row, upd_ptr, upd_a, upd_b, KX, LX, OKA, SHF, ACC)
+        _sparse_cholesky(na, rank, col_ptr, ent_row, upd_ptr, upd_a, upd_b, KX, LS, OKA, SHF, ACC)
         for b in range(na):
             uncertain += 1 if (ST[b] == ACTIVE) & ~(OKA[b] > 0.5) else 0
         if uncertain > 0:
             return uncertain
-        _sparse_cholesky(na, rank, col_ptr, ent_row, upd_ptr, upd_a, upd_b, KX, LX, OKA, ZERO, ACC)
     # the right-hand side -z - rho G^T c, in the order of elimination, and L y = it
     for p in range(rank):
         a = perm[p]
@@ -3065,10 +3093,11 @@ def exact_rows(
     # the sparse step's arrays (an empty plan: none)
     sparse = plan.shape[0] > 0
     nnz = plan[2] if sparse else 0
-    ws3 = np.empty((2 * nnz + m * rank + rank + 3) * B + 1024 * 6)
+    ws3 = np.empty((3 * nnz + m * rank + rank + 3) * B + 1024 * 7)
     o = 0
     KX, o = _carve(ws3, o, nnz * B, 1)
     LX, o = _carve(ws3, o, nnz * B, 2)
+    LS, o = _carve(ws3, o, nnz * B, 7)
     XQ, o = _carve(ws3, o, m * rank * B, 3)
     YP, o = _carve(ws3, o, rank * B, 4)
     RHO, o = _carve(ws3, o, B, 5)
@@ -3240,7 +3269,7 @@ def exact_rows(
             uncertain = na
             if nn > 0 and sparse:
                 uncertain = _augmented_step(
-                    na, m, rank, plan, HZ, G, GR, GL, CC, Z, KX, LX, XQ, YP, RHO, SHF, SG, SGL, OKA,
+                    na, m, rank, plan, HZ, G, GR, GL, CC, Z, KX, LX, LS, XQ, YP, RHO, SHF, SG, SGL, OKA,
                     ZERO, ACC, DZ, LAMN, ST,
                 )  # fmt: skip
             elif nn > 0 and certify:
