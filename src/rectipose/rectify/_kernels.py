@@ -1689,17 +1689,119 @@ def _hessian(
             Ho[b] = Ht[b]
 
 
-@njit(cache=_CACHE, fastmath=_FM, _nrt=False)
-def _lagrangian_hessian(n, dof, rank, H, coupled, t_used, l_row, l_col, l_val, l_diag, T, HZ):
-    """``HZ = I + L^T H L`` (full ``rank x rank``); ``l_diag``: one nonzero per column of ``L``.
+@njit(cache=_CACHE, fastmath=_FM)
+def _whitening_products(dof, rank, coupled, t_used, l_row, l_col):
+    """The products of ``T = H L`` and ``L^T T`` that may be nonzero, in the order they are summed.
 
-    ``coupled[k, l]`` is 0 where no constrained point is moved by both coordinates
-    ``k`` and ``l`` (``H[k, l]`` is zero: e.g. two different limbs); ``coupled[k, k]``
-    is 0 for a coordinate that moves none. ``t_used[k, s]`` is 0 where ``(H L)[k, s]``
-    is zero for that reason (no coordinate of column ``s`` of ``L`` is coupled to ``k``);
-    those products are skipped (a sum from ``+0`` is unchanged by adding zeros).
+    ``coupled[k, l]`` is 0 where no constrained point is moved by both
+    coordinates ``k`` and ``l`` (``H[k, l]`` is zero: e.g. two different limbs);
+    ``coupled[k, k]`` is 0 for a coordinate that moves none. ``t_used[k, s]`` is
+    0 where ``(H L)[k, s]`` is zero for that reason. Returns ``tz`` (entries of
+    ``T`` to zero), ``T[tp_t] += H[tp_h] * l_val[tp_e]`` and
+    ``HZ[hp_o] += l_val[hp_e] * T[hp_t]`` (indices of entries, not of lanes):
+    a list instead of a test per pair in every iteration.
+    """
+    ne = l_row.shape[0]
+    nz = 0
+    nt = 0
+    nh = 0
+    for k in range(dof):
+        if coupled[k, k] == 0:
+            continue
+        for s in range(rank):
+            nz += 1 if t_used[k, s] != 0 else 0
+        for e in range(ne):
+            nt += 1 if coupled[k, l_row[e]] != 0 else 0
+    for e in range(ne):
+        k = l_row[e]
+        if coupled[k, k] != 0:
+            for s in range(l_col[e] + 1):
+                nh += 1 if t_used[k, s] != 0 else 0
+    tz = np.empty(nz, dtype=np.int64)
+    tp_t = np.empty(nt, dtype=np.int64)
+    tp_h = np.empty(nt, dtype=np.int64)
+    tp_e = np.empty(nt, dtype=np.int64)
+    hp_o = np.empty(nh, dtype=np.int64)
+    hp_t = np.empty(nh, dtype=np.int64)
+    hp_e = np.empty(nh, dtype=np.int64)
+    nz = 0
+    nt = 0
+    for k in range(dof):
+        if coupled[k, k] == 0:
+            continue
+        for s in range(rank):
+            if t_used[k, s] != 0:
+                tz[nz] = k * rank + s
+                nz += 1
+        for e in range(ne):
+            if coupled[k, l_row[e]] != 0:
+                tp_t[nt] = k * rank + l_col[e]
+                tp_h[nt] = k * dof + l_row[e]
+                tp_e[nt] = e
+                nt += 1
+    nh = 0
+    for e in range(ne):
+        k = l_row[e]
+        r = l_col[e]
+        if coupled[k, k] == 0:
+            continue
+        for s in range(r + 1):
+            if t_used[k, s] != 0:
+                hp_o[nh] = r * rank + s
+                hp_t[nh] = k * rank + s
+                hp_e[nh] = e
+                nh += 1
+    return tz, tp_t, tp_h, tp_e, hp_o, hp_t, hp_e
+
+
+@njit(cache=_CACHE, fastmath=_FM, _nrt=False)
+def _lagrangian_hessian_one(
+    dof, rank, H, tz, tp_t, tp_h, tp_e, hp_o, hp_t, hp_e, l_row, l_val, l_diag, T, HZ
+):
+    """:func:`_lagrangian_hessian` of one posture (lane 0) in scalar statements, in its order.
+
+    The same bits; a loop per product would cost its setup each time.
     """
     B = BLOCK
+    if l_diag:
+        for r in range(rank):
+            kr = l_row[r]
+            vr = l_val[r]
+            for s2 in range(r + 1):
+                HZ[(r * rank + s2) * B] = (vr * l_val[s2]) * H[(kr * dof + l_row[s2]) * B]
+            HZ[(r * rank + r) * B] = 1.0 + HZ[(r * rank + r) * B]
+    else:
+        for i in range(tz.shape[0]):
+            T[tz[i] * B] = 0.0
+        for i in range(tp_t.shape[0]):
+            T[tp_t[i] * B] += H[tp_h[i] * B] * l_val[tp_e[i]]
+        for r in range(rank):
+            for s in range(r + 1):
+                HZ[(r * rank + s) * B] = 0.0
+        for i in range(hp_o.shape[0]):
+            HZ[hp_o[i] * B] += l_val[hp_e[i]] * T[hp_t[i] * B]
+        for r in range(rank):
+            HZ[(r * rank + r) * B] = 1.0 + HZ[(r * rank + r) * B]
+    for r in range(rank):
+        for s2 in range(r):
+            HZ[(s2 * rank + r) * B] = HZ[(r * rank + s2) * B]
+
+
+@njit(cache=_CACHE, fastmath=_FM, _nrt=False)
+def _lagrangian_hessian(n, dof, rank, H, tz, tp_t, tp_h, tp_e, hp_o, hp_t, hp_e, l_row, l_val, l_diag, T, HZ):
+    """``HZ = I + L^T H L`` (full ``rank x rank``); ``l_diag``: one nonzero per column of ``L``.
+
+    Otherwise over the products :func:`_whitening_products` lists (``tz`` ..
+    ``hp_e``): those with an entry of ``H`` that is zero because no constrained
+    point is moved by both its coordinates are skipped (a sum from ``+0`` is
+    unchanged by adding zeros).
+    """
+    B = BLOCK
+    if n == 1:
+        _lagrangian_hessian_one(
+            dof, rank, H, tz, tp_t, tp_h, tp_e, hp_o, hp_t, hp_e, l_row, l_val, l_diag, T, HZ
+        )
+        return
     if l_diag:
         # column s of L is l_val[s] at row l_row[s]
         for r in range(rank):
@@ -1722,42 +1824,29 @@ def _lagrangian_hessian(n, dof, rank, H, coupled, t_used, l_row, l_col, l_val, l
                     Ho[b] = Ht[b]
         return
     # T = H L (dof x rank); a coordinate that moves no constrained point has a zero row of H
-    for k in range(dof):
-        if coupled[k, k] == 0:
-            continue
-        for s in range(rank):
-            if t_used[k, s] == 0:
-                continue  # never written, never read
-            To = T[(k * rank + s) * B :]
-            for b in range(n):
-                To[b] = 0.0
-        for e in range(l_row.shape[0]):
-            if coupled[k, l_row[e]] == 0:
-                continue  # a zero entry of H
-            v = l_val[e]
-            To = T[(k * rank + l_col[e]) * B :]
-            Hk = H[(k * dof + l_row[e]) * B :]
-            for b in range(n):
-                To[b] += Hk[b] * v
+    # (the products in the lists of :func:`_whitening_products`, in its order)
+    for i in range(tz.shape[0]):
+        To = T[tz[i] * B :]
+        for b in range(n):
+            To[b] = 0.0
+    for i in range(tp_t.shape[0]):
+        v = l_val[tp_e[i]]
+        To = T[tp_t[i] * B :]
+        Hk = H[tp_h[i] * B :]
+        for b in range(n):
+            To[b] += Hk[b] * v
     # the lower triangle of L^T T, mirrored (HZ is symmetric: half the products)
     for r in range(rank):
         for s in range(r + 1):
             Ho = HZ[(r * rank + s) * B :]
             for b in range(n):
                 Ho[b] = 0.0
-    for e in range(l_row.shape[0]):
-        v = l_val[e]
-        r = l_col[e]
-        k = l_row[e]
-        if coupled[k, k] == 0:
-            continue  # a zero row of T
-        for s in range(r + 1):
-            if t_used[k, s] == 0:
-                continue  # a zero entry of T
-            Ho = HZ[(r * rank + s) * B :]
-            Tk = T[(k * rank + s) * B :]
-            for b in range(n):
-                Ho[b] += v * Tk[b]
+    for i in range(hp_o.shape[0]):
+        v = l_val[hp_e[i]]
+        Ho = HZ[hp_o[i] * B :]
+        Tk = T[hp_t[i] * B :]
+        for b in range(n):
+            Ho[b] += v * Tk[b]
     for r in range(rank):
         Ho = HZ[(r * rank + r) * B :]
         for b in range(n):
@@ -3121,6 +3210,7 @@ def exact_rows(
     for e in range(l_row.shape[0]):
         for k in range(dof):
             T_USED[k, l_col[e]] = 1 if COUPLED[k, l_row[e]] != 0 else T_USED[k, l_col[e]]
+    tz, tp_t, tp_h, tp_e, hp_o, hp_t, hp_e = _whitening_products(dof, rank, COUPLED, T_USED, l_row, l_col)
     for start in range(0, n, B):
         nb = min(B, n - start)
         _load_block(
@@ -3264,7 +3354,9 @@ def exact_rows(
                 hp_mirror,
                 H,
             )
-            _lagrangian_hessian(na, dof, rank, H, COUPLED, T_USED, l_row, l_col, l_val, l_diag, T, HZ)
+            _lagrangian_hessian(
+                na, dof, rank, H, tz, tp_t, tp_h, tp_e, hp_o, hp_t, hp_e, l_row, l_val, l_diag, T, HZ
+            )
             certain = False  # some rows have the certificate
             uncertain = na
             if nn > 0 and sparse:
