@@ -43,7 +43,7 @@ decision of the reference (converged, singular, convex, descent, Armijo
 acceptance) is taken here only when its margin clearly exceeds that rounding;
 a posture whose decision falls inside the margin, that fails in any way
 (missing values, singular, not converged, out of reach), or whose path may
-amplify rounding (the paper's miss not halving per update, more than
+amplify rounding (the paper's miss not shrinking by a quarter per update, more than
 ``_FAST_MAX_ITER`` updates) is marked ``HARD`` and handed back to the NumPy
 reference. No fast-math: the arithmetic rounds as IEEE says, identically in
 vector and scalar code, and every choice of code path is made per posture,
@@ -108,7 +108,7 @@ _MERIT_MARGIN = 1e-11  # around the Armijo test, relative to the merit values
 _SLOPE_MARGIN = 1e-9  # around slope >= 0, relative to its terms
 _CONVEX_MARGIN = 1e-10  # around the reduced-Hessian eigenvalue threshold, relative
 _FAST_MAX_ITER = 12  # postures needing more updates go to NumPy
-_CONTRACTION = 0.5  # paper: each update must at least halve the miss
+_CONTRACTION = 0.75  # paper: each update must shrink the miss by a quarter at least
 
 # The exact method's constants (exact.py).
 _ARMIJO = 1e-4
@@ -908,7 +908,7 @@ def _decide_miss(n, max_iter, MISS, MPREV, TOL, SC, IT, ST):
     """The reference's decision on ``|c| <= tol`` for active slots; returns how many stay active.
 
     Besides the reference's own outcomes, a posture goes to NumPy when its
-    miss did not shrink by half in the last update or it needs many updates:
+    miss did not shrink by a quarter in the last update or it needs many updates:
     such paths can amplify rounding until the two implementations part.
     """
     count = 0
