@@ -203,27 +203,44 @@ def test_whole_body_both_hands_and_feet(rng, method, full):
 
 
 @pytest.mark.parametrize("full", [False, True], ids=["diagonal", "full"])
-def test_a_posture_alone_gets_the_bits_it_gets_in_a_batch(rng, full):
-    """The exact kernel's one-posture block (its sparse step in scalar statements) and a full
-    block's lanes compute the same bits: a posture's answer does not depend on its batch."""
+def test_a_posture_alone_gets_the_bits_it_gets_in_a_batch(rng, full, monkeypatch):
+    """A posture's answer does not depend on its batch: the exact kernel's one-posture block (its
+    sparse step in scalar statements) and a full block's lanes compute the same bits, and where the
+    sparse step proves nothing for some postures of a block (targets far from the predictions), the
+    others keep its step."""
     body = models.whole_body()
     sd = np.where(body.is_slide, 20.0, 0.15)
     corr = 0.3 ** np.abs(np.subtract.outer(np.arange(body.dof), np.arange(body.dof)))
     cov = corr * np.outer(sd, sd) if full else np.diag(sd**2)
-    n = 6
+    n = 40
     theta = np.where(body.is_slide, 0.0, 0.2) + rng.normal(0.0, 1.0, (n, body.dof)) * sd
-    pts = body.forward(theta + rng.normal(0.0, 0.5, theta.shape) * sd)
+    pts = body.forward(theta + rng.normal(0.0, 2.0, theta.shape) * sd)
     names = ("right_hand", "left_hand", "right_ankle", "left_ankle")
     target = {p: pts[:, body.point_names.index(p)] for p in names}
+    # (postures the kernel hands to NumPy are left out: the reference's rounding depends on the
+    # stack it solves; here e.g. one that takes 37 iterations)
+    from rectipose.rectify import fast
+
+    handed: list[np.ndarray] = []
+    reference = fast._reference_rows
+
+    def spy(linkage, prep, rows, cov, options):
+        handed.append(np.asarray(rows))
+        return reference(linkage, prep, rows, cov, options)
+
+    monkeypatch.setattr(fast, "_reference_rows", spy)
     batch = rectify(body, theta, target, cov, method="exact", backend="numba")
-    assert batch._extra.get("backend") == "numba" and np.all(batch.status == "ok")
-    for i in range(n):
+    assert batch._extra.get("backend") == "numba" and np.mean(batch.status == "ok") > 0.9
+    kernel_rows = np.setdiff1d(np.arange(n), np.concatenate([np.zeros(0, dtype=int), *handed]))
+    assert kernel_rows.size >= 0.8 * n
+    for i in kernel_rows:
+        handed.clear()
         one = rectify(
             body, theta[i], {p: v[i] for p, v in target.items()}, cov, method="exact", backend="numba"
         )
-        assert one._extra.get("backend") == "numba"
-        np.testing.assert_array_equal(one.theta, batch.theta[i])
-        assert one.iterations == batch.iterations[i]
+        assert one._extra.get("backend") == "numba" and not handed
+        np.testing.assert_array_equal(one.theta, batch.theta[i], err_msg=f"posture {i}")
+        assert one.iterations == batch.iterations[i] and one.status == batch.status[i]
 
 
 def ill_conditioned_cov(rng, dof, cond):

@@ -2605,16 +2605,19 @@ def _augmented_step(
     """Newton's step from the sparse factor of ``K = HZ + rho G^T G`` (``_elimination``'s plan).
 
     ``lambda_min(K) > s``, with ``s`` above the reference's convexity threshold
-    and its margin (``s`` bounds ``|RR_ii|`` by ``|HZ|_F``, and the factor's
-    rounding by ``rho |G|_F^2``), proves the reduced Hessian convex (Finsler:
+    and its margin (``s`` bounds ``|RR_ii|`` by ``|HZ|_F``) and the factor's
+    rounding (Higham's bound), proves the reduced Hessian convex (Finsler:
     ``Z^T K Z`` is the reduced Hessian). ``K``'s factor ``L`` and a bound on
     ``|L^-1|_2^2`` (:func:`_inverse_bound`) prove it; where that bound is too
     loose, a factor of ``K - s I`` decides. Then the KKT system is solved with
     ``K``'s factor (``K dz + G^T lam = -z - rho G^T c``, ``G dz = -c``: the same
     ``dz`` and ``lam`` as with ``HZ``) through the ``m x m`` Schur complement
     ``G K^-1 G^T``. ``rho = (1 + max |HZ_ii|) / min pivot^2`` of ``G G^T``.
-    Writes ``DZ`` and ``LAMN``; returns the number of active slots without the
-    proof (the caller takes the dense null-space step for the block then).
+    Writes ``DZ`` and ``LAMN`` for every slot, and ``OKA`` 1 where the step
+    stands (proved, and the Schur complement factored); returns the number of
+    active slots without it. The caller takes the dense null-space step for
+    those slots (:func:`_take_range_step` keeps this step for the others), so
+    a slot's step never depends on the other slots of its block.
     """
     B = BLOCK
     h = 3
@@ -2692,25 +2695,23 @@ def _augmented_step(
     _fill_rows(na, 1, OKA, 1.0)
     _sparse_cholesky(na, rank, col_ptr, ent_row, upd_ptr, upd_a, upd_b, KX, LX, OKA, ZERO, ACC)
     _inverse_bound(na, rank, col_ptr, ent_row, LX, YP, XQ, ACC, LAMN)
-    uncertain = 0
+    # every slot is decided on its own (its proof does not depend on the block's other slots):
+    # PROOF 2 where the bound proves it, 1 where K's factor exists but the bound is loose, else 0
+    PROOF = XQ[:B]
     loose = 0
     for b in range(na):
-        active = ST[b] == ACTIVE
         good = OKA[b] > 0.5
         proven = good & (SHF[b] * (ACC[b] * LAMN[b]) * (1.0 + 1e-12) < 1.0)
-        uncertain += 1 if active & ~good else 0
-        loose += 1 if active & good & ~proven else 0
+        PROOF[b] = 2.0 if proven else (1.0 if good else 0.0)
+        loose += 1 if (ST[b] == ACTIVE) & good & ~proven else 0
         OKA[b] = 1.0 if proven else 0.0
-    if uncertain > 0:
-        return uncertain
     if loose > 0:
         # where the bound is loose, a factor of K - s I (into LS) decides
         _fill_rows(na, 1, OKA, 1.0)
         _sparse_cholesky(na, rank, col_ptr, ent_row, upd_ptr, upd_a, upd_b, KX, LS, OKA, SHF, ACC)
         for b in range(na):
-            uncertain += 1 if (ST[b] == ACTIVE) & ~(OKA[b] > 0.5) else 0
-        if uncertain > 0:
-            return uncertain
+            proof = PROOF[b]
+            OKA[b] = 1.0 if (proof > 1.5) | ((proof > 0.5) & (OKA[b] > 0.5)) else 0.0
     # the right-hand side -z - rho G^T c, in the order of elimination, and L y = it
     for p in range(rank):
         a = perm[p]
@@ -2817,6 +2818,29 @@ def _augmented_step(
     for b in range(na):
         uncertain += 1 if (ST[b] == ACTIVE) & ~(OKA[b] > 0.5) else 0
     return uncertain
+
+
+@njit(cache=_CACHE, fastmath=_FM, _nrt=False)
+def _copy_rows(na, rows, SRC, DST):
+    """``DST = SRC`` over ``rows`` rows of the block's slots."""
+    B = BLOCK
+    for i in range(rows):
+        Si = SRC[i * B :]
+        Di = DST[i * B :]
+        for b in range(na):
+            Di[b] = Si[b]
+
+
+@njit(cache=_CACHE, fastmath=_FM, _nrt=False)
+def _keep_proved_steps(na, m, rank, OKA, DZS, LAMS, STS, DZ, LAMN, ST):
+    """Slots the sparse step stands for (``OKA``) keep its step and their state.
+
+    ``DZS``, ``LAMS``: its step; ``STS``: the states before the null-space step,
+    run for the others, which may mark a slot too close to call.
+    """
+    for b in range(na):
+        ST[b] = STS[b] if OKA[b] > 0.5 else ST[b]
+    _take_range_step(na, m, rank, OKA, DZS, LAMS, DZ, LAMN)
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
@@ -3364,6 +3388,10 @@ def exact_rows(
                     na, m, rank, plan, HZ, G, GR, GL, CC, Z, KX, LX, LS, XQ, YP, RHO, SHF, SG, SGL, OKA,
                     ZERO, ACC, DZ, LAMN, ST,
                 )  # fmt: skip
+                if uncertain > 0:  # kept, with the states, for the slots it stands for (below)
+                    _copy_rows(na, rank, DZ, DZR)
+                    _copy_rows(na, m, LAMN, LAMR)
+                    _copy_rows(na, 1, ST, RHO)
             elif nn > 0 and certify:
                 uncertain = _convexity_certificate(na, rank, HZ, GC, D, ST)
                 certain = uncertain < na
@@ -3408,6 +3436,8 @@ def exact_rows(
                 )
             if certain:
                 _take_range_step(na, m, rank, GC, DZR, LAMR, DZ, LAMN)
+            elif nn > 0 and sparse and uncertain > 0:
+                _keep_proved_steps(na, m, rank, OKA, DZR, LAMR, RHO, DZ, LAMN, ST)
             count = _merit_slope(na, m, rank, Z, DZ, MU, MUR, LAMN, MISS, SLOPE, D, GN, ST)
             if count > 0:
                 _gauss_newton(
