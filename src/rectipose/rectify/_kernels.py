@@ -264,14 +264,14 @@ def _turn_columns(n, R, S, C, sk, sg, u, v):
 
 
 @njit(inline="always", cache=_CACHE, fastmath=_FM)
-def _copy_frame(n, SRC, so, DST, do):
-    """``DST[do : do + 9 rows] = SRC[so : so + 9 rows]`` (a frame of 9 rows of ``BLOCK``)."""
+def _copy_rows(n, rows, SRC, DST):
+    """``DST = SRC`` over ``rows`` rows of the block's slots (a frame: 9 rows)."""
     B = BLOCK
-    for x in range(9):
-        Sx = SRC[so + x * B :]
-        Dx = DST[do + x * B :]
+    for i in range(rows):
+        Si = SRC[i * B :]
+        Di = DST[i * B :]
         for b in range(n):
-            Dx[b] = Sx[b]
+            Di[b] = Si[b]
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
@@ -327,7 +327,7 @@ def _forward(
     for i in range(n_seg_used):
         load = tree[i, 1]
         if load >= 0:
-            _copy_frame(n, F, 9 * load * B, R, 0)
+            _copy_rows(n, 9, F[9 * load * B :], R)
         elif load == -2:
             for x in range(9):
                 v = root[x // 3, x % 3]
@@ -439,7 +439,7 @@ def _forward(
             P1z[b] = P0z[b] + ln * (R6[b] * d0 + R7[b] * d1 + R8[b] * d2)
         save = tree[i, 2]
         if save >= 0:
-            _copy_frame(n, R, 0, F, 9 * save * B)
+            _copy_rows(n, 9, R, F[9 * save * B :])
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
@@ -885,6 +885,20 @@ def _store_block(
         it_out[r] = np.int64(IT[b])
         res_out[r] = MISS[b]
         state_out[r] = 0 if ST[b] == DONE else 1
+    _squared_distances(n, TH, TH0, w_row, w_col, w_val, D)
+    for b in range(n):
+        dist_out[ROW[b]] = math.sqrt(D[b])
+
+
+@njit(inline="always", cache=_CACHE, fastmath=_FM)
+def _squared_distances(n, TH, TH0, w_row, w_col, w_val, D):
+    """``D[b] = |pinv(L) (theta - theta~)|^2`` of the block's slots (``D[BLOCK + b]``: scratch).
+
+    The weights ``w_val`` at ``(w_row, w_col)`` are sorted by row; a row's sum
+    is squared and added when the next row starts.
+    """
+    B = BLOCK
+    for b in range(n):
         D[b] = 0.0
         D[B + b] = 0.0
     cur = -1
@@ -900,7 +914,7 @@ def _store_block(
         for b in range(n):
             D[B + b] += w * (THk[b] - TH0k[b])
     for b in range(n):
-        dist_out[ROW[b]] = math.sqrt(D[b] + D[B + b] * D[B + b])
+        D[b] = D[b] + D[B + b] * D[B + b]
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
@@ -1497,6 +1511,12 @@ def _gram(n, m, rank, G, GR):
                     GRo[b] += Gr[b] * Gs[b]
 
 
+@njit(inline="always", cache=_CACHE, fastmath=_FM)
+def _plan_array(plan, k):
+    """Array ``k`` of a packed plan (``_elimination.ARRAYS[k]``; the layout in its docstring)."""
+    return plan[plan[3 + 2 * k] : plan[3 + 2 * k] + plan[4 + 2 * k]]
+
+
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
 def _gram_plan(n, m, rank, G, GR, plan):
     """:func:`_gram` over the columns two rows share (``_elimination``'s plan): the same bits.
@@ -1504,8 +1524,8 @@ def _gram_plan(n, m, rank, G, GR, plan):
     The products skipped are exact zeros, which leave a sum unchanged.
     """
     B = BLOCK
-    gram_ptr = plan[plan[3 + 26] : plan[3 + 26] + plan[3 + 27]]
-    gram_col = plan[plan[3 + 28] : plan[3 + 28] + plan[3 + 29]]
+    gram_ptr = _plan_array(plan, 13)
+    gram_col = _plan_array(plan, 14)
     k = 0
     for r in range(m):
         for s in range(r + 1):
@@ -2113,40 +2133,7 @@ def _store_rows(
         count += 1 if ST[b] == DONE else 0
     if count == 0:
         return
-    # the distances (a full covariance has dof^2 / 2 weights) in :func:`_store_block`'s order, the
-    # same bits: for the block, or for the finished slots alone where they are few
-    if 8 * count >= n:
-        for b in range(n):
-            D[b] = 0.0
-            D[B + b] = 0.0
-        cur = -1
-        for e in range(w_row.shape[0]):
-            if w_row[e] != cur:
-                for b in range(n):
-                    D[b] += D[B + b] * D[B + b]
-                    D[B + b] = 0.0
-                cur = w_row[e]
-            w = w_val[e]
-            THk = TH[w_col[e] * B :]
-            TH0k = TH0[w_col[e] * B :]
-            for b in range(n):
-                D[B + b] += w * (THk[b] - TH0k[b])
-        for b in range(n):
-            D[b] = D[b] + D[B + b] * D[B + b]
-    else:
-        for b in range(n):
-            if ST[b] == DONE:
-                done = 0.0
-                part = 0.0
-                cur = -1
-                for e in range(w_row.shape[0]):
-                    if w_row[e] != cur:
-                        done += part * part
-                        part = 0.0
-                        cur = w_row[e]
-                    o = w_col[e] * B + b
-                    part += w_val[e] * (TH[o] - TH0[o])
-                D[b] = done + part * part
+    _squared_distances(n, TH, TH0, w_row, w_col, w_val, D)
     npts = pts_out.shape[1]
     for b in range(n):
         if ST[b] == DONE:
@@ -2620,20 +2607,19 @@ def _augmented_step(
     a slot's step never depends on the other slots of its block.
     """
     B = BLOCK
-    h = 3
-    perm = plan[plan[h] : plan[h] + plan[h + 1]]
-    col_ptr = plan[plan[h + 2] : plan[h + 2] + plan[h + 3]]
-    ent_row = plan[plan[h + 4] : plan[h + 4] + plan[h + 5]]
-    ent_src = plan[plan[h + 6] : plan[h + 6] + plan[h + 7]]
-    upd_ptr = plan[plan[h + 8] : plan[h + 8] + plan[h + 9]]
-    upd_a = plan[plan[h + 10] : plan[h + 10] + plan[h + 11]]
-    upd_b = plan[plan[h + 12] : plan[h + 12] + plan[h + 13]]
-    gg_ptr = plan[plan[h + 14] : plan[h + 14] + plan[h + 15]]
-    gg_row = plan[plan[h + 16] : plan[h + 16] + plan[h + 17]]
-    reach_ptr = plan[plan[h + 18] : plan[h + 18] + plan[h + 19]]
-    reach_col = plan[plan[h + 20] : plan[h + 20] + plan[h + 21]]
-    pair_ptr = plan[plan[h + 22] : plan[h + 22] + plan[h + 23]]
-    pair_idx = plan[plan[h + 24] : plan[h + 24] + plan[h + 25]]
+    perm = _plan_array(plan, 0)
+    col_ptr = _plan_array(plan, 1)
+    ent_row = _plan_array(plan, 2)
+    ent_src = _plan_array(plan, 3)
+    upd_ptr = _plan_array(plan, 4)
+    upd_a = _plan_array(plan, 5)
+    upd_b = _plan_array(plan, 6)
+    gg_ptr = _plan_array(plan, 7)
+    gg_row = _plan_array(plan, 8)
+    reach_ptr = _plan_array(plan, 9)
+    reach_col = _plan_array(plan, 10)
+    pair_ptr = _plan_array(plan, 11)
+    pair_idx = _plan_array(plan, 12)
     nnz = ent_row.shape[0]
     # rho = (1 + max |HZ_ii|) / min pivot^2 of G G^T (GL holds the reciprocal pivots)
     for b in range(na):
@@ -2818,17 +2804,6 @@ def _augmented_step(
     for b in range(na):
         uncertain += 1 if (ST[b] == ACTIVE) & ~(OKA[b] > 0.5) else 0
     return uncertain
-
-
-@njit(cache=_CACHE, fastmath=_FM, _nrt=False)
-def _copy_rows(na, rows, SRC, DST):
-    """``DST = SRC`` over ``rows`` rows of the block's slots."""
-    B = BLOCK
-    for i in range(rows):
-        Si = SRC[i * B :]
-        Di = DST[i * B :]
-        for b in range(na):
-            Di[b] = Si[b]
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
@@ -3058,8 +3033,8 @@ def exact_rows(
     block, often one or two, cost a whole block's loops) or the null-space step
     like every other row (``False``); ``plan``: where not empty, the packed plan of
     :mod:`._elimination`, whose sparse step (:func:`_augmented_step`) every block
-    takes first, and the null-space step only where some active row lacks its
-    proof of convexity. ``state_out`` 1 marks rows for NumPy.
+    takes first; the rows that lack its proof of convexity take the null-space
+    step. ``state_out`` 1 marks rows for NumPy.
     """
     n, dof = theta0.shape
     nseg = directions.shape[0]
