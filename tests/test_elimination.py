@@ -145,6 +145,16 @@ def run_step(hz, g, z, c, plan):
     return unblocked(args["DZ"], n, (rank,)), unblocked(args["LAMN"], n, (m,)), ok, out
 
 
+def kkt_solution(hz, g, z, c):
+    """NumPy's solve of ``[HZ G^T; G 0] [dz; lam] = [-z; -c]``, shape ``(n, rank + m)``."""
+    n, m, rank = g.shape
+    kkt = np.zeros((n, rank + m, rank + m))
+    kkt[:, :rank, :rank] = hz
+    kkt[:, :rank, rank:] = np.swapaxes(g, 1, 2)
+    kkt[:, rank:, :rank] = g
+    return np.linalg.solve(kkt, np.concatenate([-z, -c], axis=1)[..., None])[..., 0]
+
+
 def reduced_min_eig(hz, g):
     m = g.shape[1]
     null = np.linalg.svd(g, full_matrices=True)[2][:, m:, :]
@@ -176,11 +186,7 @@ def test_the_sparse_step_solves_the_kkt_system_where_it_proves_convexity(seed, r
     eig, top = reduced_min_eig(hz, g)
     assert np.all(eig[ok] > 1e-8 + 1e-10 * (1.0 + top[ok]))  # sound: never certifies a flat or concave one
     assert out == np.count_nonzero(~ok)  # the slots the caller must take the dense step for
-    kkt = np.zeros((n, rank + m, rank + m))
-    kkt[:, :rank, :rank] = hz
-    kkt[:, :rank, rank:] = np.swapaxes(g, 1, 2)
-    kkt[:, rank:, :rank] = g
-    sol = np.linalg.solve(kkt, np.concatenate([-z, -c], axis=1)[..., None])[..., 0]
+    sol = kkt_solution(hz, g, z, c)
     check = ok
     if out == 0:
         scale_dz = 1.0 + np.abs(sol[:, :rank]).max(axis=1)
@@ -294,11 +300,7 @@ def test_a_nearly_flat_reduced_hessian_is_proven_by_the_shifted_factor():
     z, c = rng.normal(size=(n, rank)), rng.normal(size=(n, m))
     dz, lam, ok, out = run_step(hz, g, z, c, plan)
     assert ok.all() and out == 0
-    kkt = np.zeros((n, rank + m, rank + m))
-    kkt[:, :rank, :rank] = hz
-    kkt[:, :rank, rank:] = np.swapaxes(g, 1, 2)
-    kkt[:, rank:, :rank] = g
-    sol = np.linalg.solve(kkt, np.concatenate([-z, -c], axis=1)[..., None])[..., 0]
+    sol = kkt_solution(hz, g, z, c)
     scale = np.abs(sol[:, :rank]).max()
     np.testing.assert_allclose(dz, sol[:, :rank], rtol=0, atol=1e-6 * scale)
 
