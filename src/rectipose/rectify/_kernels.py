@@ -2603,7 +2603,7 @@ def _augmented_step(
     Writes ``DZ`` and ``LAMN`` for every slot, and ``OKA`` 1 where the step
     stands (proved, and the Schur complement factored); returns the number of
     active slots without it. The caller takes the dense null-space step for
-    those slots (:func:`_take_range_step` keeps this step for the others), so
+    those slots (:func:`_keep_proved_steps` keeps this step for the others), so
     a slot's step never depends on the other slots of its block.
     """
     B = BLOCK
