@@ -53,8 +53,14 @@ def test_fast_path_agrees_to_1e10_or_hands_the_covariance_to_the_reference(log_c
     pred, target = predictions(seed)
     got = rectify(REACH, pred, target, cov, method=method, backend="numba")
     ref = rectify(REACH, pred, target, cov, method=method, backend="numpy")
-    cond = fast._covariance(cov, 7).cond
-    assert cond == pytest.approx(np.linalg.cond(cov), rel=1e-3)
+    entry = fast._covariance(cov, 7)
+    cond = entry.cond
+    # over the directions the factor keeps: those with a variance above 1e-12 of the largest (at a
+    # condition number of 1e12 rounding decides whether the smallest is kept)
+    ev = np.linalg.eigvalsh(cov)
+    rank = entry.factor.shape[1]
+    assert rank == 7 or (rank == 6 and ev[0] < 1.001e-12 * ev[-1])
+    assert cond == pytest.approx(ev[-1] / ev[7 - rank], rel=1e-3)
     if cond <= fast.COND_LIMIT[method]:
         assert_same(got, ref, REACH.scale)
     else:
