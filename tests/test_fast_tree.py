@@ -243,6 +243,30 @@ def test_a_posture_alone_gets_the_bits_it_gets_in_a_batch(rng, full, monkeypatch
         assert one.iterations == batch.iterations[i] and one.status == batch.status[i]
 
 
+@pytest.mark.parametrize("method", ["paper", "exact"])
+def test_calls_that_alternate_covariances_and_targets_get_their_own_kept_arguments(rng, method):
+    """The kernels' arguments made once per covariance and set of targets (``fast._kernel_args``) are
+    those of the call: one-posture calls that alternate two covariances of the same shape, and whole
+    and partial targets on different points, each give the reference's answer."""
+    body = models.whole_body()
+    sd = np.where(body.is_slide, 20.0, 0.15)
+    corr = 0.3 ** np.abs(np.subtract.outer(np.arange(body.dof), np.arange(body.dof)))
+    covs = [np.diag(sd**2), corr * np.outer(sd, sd), np.diag((0.5 * sd) ** 2)]
+    theta = np.where(body.is_slide, 0.0, 0.2) + rng.normal(0.0, 1.0, (6, body.dof)) * sd
+    pts = body.forward(theta + rng.normal(0.0, 0.5, theta.shape) * sd)
+    at = body.point_names.index
+    targets = [
+        lambda i: {p: pts[i, at(p)] for p in ("right_hand", "left_hand")},
+        lambda i: {"right_ankle": pts[i, at("right_ankle")], "left_heel": {"y": pts[i, at("left_heel"), 1]}},
+        lambda i: {p: pts[i, at(p)] for p in ("left_hand", "right_hand", "left_ankle")},
+    ]
+    for i in range(theta.shape[0]):
+        for c, cov in enumerate(covs):
+            target = targets[(i + c) % len(targets)](i)
+            got, ref = both(body, theta[i], target, cov, method=method)
+            assert_same(got, ref, body)
+
+
 def ill_conditioned_cov(rng, dof, cond):
     """A random rotated covariance with eigenvalues from 1 down to ``1 / cond``."""
     q, _ = np.linalg.qr(rng.normal(size=(dof, dof)))

@@ -1094,8 +1094,8 @@ def _paper_step2(n, dof, J3, CC, JS, G, ST, IT, TH, D):
 
 
 @njit(cache=_CACHE, fastmath=_FM)
-def _row_weights(m, dof, rows, point_idx, moves, cov):
-    """The nonzero products of ``(J Sigma)[r, k] = sum_l J[r, l] Sigma[l, k]``, once per call.
+def paper_products(m, dof, rows, point_idx, moves, cov):
+    """The nonzero products of ``(J Sigma)[r, k] = sum_l J[r, l] Sigma[l, k]`` (fast.py keeps them).
 
     For row ``r`` and coordinate ``k``, entries ``ptr[r * dof + k]`` to
     ``ptr[r * dof + k + 1]`` of ``idx``, ``val`` are the ``l`` (ascending) with
@@ -1154,7 +1154,7 @@ def _paper_step_general(
 
     Products with a Jacobian entry of a coordinate that does not move the
     row's point (exactly zero) or with a zero covariance entry are skipped
-    (``_row_weights`` lists the others): on a tree most of them are.
+    (``paper_products`` lists the others): on a tree most of them are.
     """
     B = BLOCK
     for r in range(m):
@@ -1239,6 +1239,9 @@ def paper_rows(
     point_idx,
     rows,
     dim,
+    js_ptr,
+    js_idx,
+    js_val,
     max_iter,
     th_out,
     pts_out,
@@ -1254,8 +1257,9 @@ def paper_rows(
     ``rel_tol`` times the posture's total length), the covariance (and whether
     it is diagonal), the nonzeros of the pseudo-inverse of its factor (rows,
     columns, values; sorted by row), the linkage description (module
-    docstring), the constrained points and ``max_iter``; outputs are written
-    in place.
+    docstring), the constrained points, the products of ``J Sigma`` that may be
+    nonzero (``js_*``: :func:`paper_products`, made once per linkage, covariance
+    and set of targets) and ``max_iter``; outputs are written in place.
 
     Rows are taken ``BLOCK`` at a time; after every update the postures still
     iterating are moved to the front of the block, so the last iterations of
@@ -1310,7 +1314,6 @@ def paper_rows(
     assert o <= ws.shape[0]
     ROW = np.zeros(B, dtype=np.int64)
     ACC = np.empty(B)
-    js_ptr, js_idx, js_val = _row_weights(m, dof, rows, point_idx, moves, cov)
     for start in range(0, n, B):
         nb = min(B, n - start)
         _load_block(
@@ -1772,6 +1775,34 @@ def _whitening_products(dof, rank, coupled, t_used, l_row, l_col):
                 hp_e[nh] = e
                 nh += 1
     return tz, tp_t, tp_h, tp_e, hp_o, hp_t, hp_e
+
+
+@njit(cache=_CACHE, fastmath=_FM)
+def exact_products(dof, rank, point_idx, slide, moves, l_row, l_col):
+    """The lists :func:`exact_rows` iterates over, made once per linkage, factor and set of targets.
+
+    ``point_idx`` are the constrained points, ``l_row``, ``l_col`` the nonzeros
+    of the kernel's covariance factor ``L (dof, rank)``. Returns the Hessian's
+    entries (:func:`_hessian_pairs`: ``hp_ptr, hp_k, hp_l, hp_how, hp_mirror``)
+    and the whitening's products (:func:`_whitening_products`: ``tz, tp_t,
+    tp_h, tp_e, hp_o, hp_t, hp_e``), twelve int64 arrays.
+    """
+    hp_ptr, hp_k, hp_l, hp_how, hp_mirror = _hessian_pairs(dof, point_idx, slide, moves)
+    # coupled[k, l] 1 where some constrained point is moved by coordinates k and l both
+    coupled = np.zeros((dof, dof), dtype=np.int64)
+    for q in range(point_idx.shape[0]):
+        j = point_idx[q]
+        for k in range(dof):
+            if moves[j, k] != 0:
+                for ll in range(dof):
+                    coupled[k, ll] = 1 if moves[j, ll] != 0 else coupled[k, ll]
+    # t_used[k, s] 1 where (H L)[k, s] may be nonzero: some coordinate of column s of L is coupled to k
+    t_used = np.zeros((dof, max(rank, 1)), dtype=np.int64)
+    for e in range(l_row.shape[0]):
+        for k in range(dof):
+            t_used[k, l_col[e]] = 1 if coupled[k, l_row[e]] != 0 else t_used[k, l_col[e]]
+    tz, tp_t, tp_h, tp_e, hp_o, hp_t, hp_e = _whitening_products(dof, rank, coupled, t_used, l_row, l_col)
+    return hp_ptr, hp_k, hp_l, hp_how, hp_mirror, tz, tp_t, tp_h, tp_e, hp_o, hp_t, hp_e
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
@@ -3016,6 +3047,18 @@ def exact_rows(
     point_idx,
     rows,
     dim,
+    hp_ptr,
+    hp_k,
+    hp_l,
+    hp_how,
+    hp_mirror,
+    tz,
+    tp_t,
+    tp_h,
+    tp_e,
+    hp_o,
+    hp_t,
+    hp_e,
     max_iter,
     th_out,
     pts_out,
@@ -3034,7 +3077,9 @@ def exact_rows(
     like every other row (``False``); ``plan``: where not empty, the packed plan of
     :mod:`._elimination`, whose sparse step (:func:`_augmented_step`) every block
     takes first; the rows that lack its proof of convexity take the null-space
-    step. ``state_out`` 1 marks rows for NumPy.
+    step; ``hp_*`` to ``hp_e``, the Hessian's entries and the whitening's
+    products that may be nonzero (:func:`exact_products`, made once per linkage,
+    factor and set of targets). ``state_out`` 1 marks rows for NumPy.
     """
     n, dof = theta0.shape
     nseg = directions.shape[0]
@@ -3194,22 +3239,9 @@ def exact_rows(
     assert o + B <= ws3.shape[0]
     ROW = np.zeros(B, dtype=np.int64)
     ACC = np.empty(B)
-    hp_ptr, hp_k, hp_l, hp_how, hp_mirror = _hessian_pairs(dof, point_idx, slide, moves)
-    H[:] = 0.0  # the entries no constrained point feeds, for good
-    # COUPLED[k, l] 1 where some constrained point is moved by coordinates k and l both
-    COUPLED = np.zeros((dof, dof), dtype=np.int64)
-    for q in range(nq):
-        j = point_idx[q]
-        for k in range(dof):
-            if moves[j, k] != 0:
-                for ll in range(dof):
-                    COUPLED[k, ll] = 1 if moves[j, ll] != 0 else COUPLED[k, ll]
-    # T_USED[k, s] 1 where (H L)[k, s] may be nonzero: some coordinate of column s of L is coupled to k
-    T_USED = np.zeros((dof, max(rank, 1)), dtype=np.int64)
-    for e in range(l_row.shape[0]):
-        for k in range(dof):
-            T_USED[k, l_col[e]] = 1 if COUPLED[k, l_row[e]] != 0 else T_USED[k, l_col[e]]
-    tz, tp_t, tp_h, tp_e, hp_o, hp_t, hp_e = _whitening_products(dof, rank, COUPLED, T_USED, l_row, l_col)
+    # the entries no constrained point feeds are zero for good (in the lanes a block uses)
+    for e in range(dof * dof):
+        H[e * B : e * B + min(n, B)] = 0.0
     for start in range(0, n, B):
         nb = min(B, n - start)
         _load_block(

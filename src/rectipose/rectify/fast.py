@@ -264,6 +264,7 @@ class _Description(NamedTuple):
     row_arrays: dict[tuple, np.ndarray]
     generated: dict[tuple, Any]
     loaded: dict[tuple, Any]
+    setups: dict[tuple, Any]  # the generic kernels' arguments made once per covariance and targets
     limits: tuple[np.ndarray, np.ndarray] | None  # the range of motion reported against (None: none)
     serial: bool  # a serial chain of rotations: kernels may be generated for it
 
@@ -308,6 +309,7 @@ def _describe(linkage: Any) -> _Description:
         row_arrays={},
         generated={},
         loaded={},
+        setups={},
         limits=(linkage.limits[:, 0], linkage.limits[:, 1]) if linkage.has_limits else None,
         serial=bool(linkage.is_serial_rotational),
     )
@@ -704,13 +706,43 @@ def rectify_fast(
     )
 
 
-def _kernel_args(kernels: Any, prep: _Prepared, method: str, dim: int, max_iter: int, tol: Any) -> tuple:
-    """The kernel for ``method`` and its arguments between ``lens`` and the outputs."""
+def _kernel_args(
+    kernels: Any, prep: _Prepared, method: str, dim: int, max_iter: int, tol: Any, typed_only: bool = False
+) -> tuple:
+    """The kernel for ``method`` and its arguments between ``lens`` and the outputs.
+
+    What depends only on the linkage, the covariance and the constrained rows
+    (the factor the exact kernel works in, its plan, the lists of products that
+    may be nonzero) is made once and kept with the linkage's description, so a
+    call of one posture does not pay for it again. ``typed_only``: arguments
+    for a call with no rows (their types), the lists left empty and not kept.
+    """
+    tol_user = -1.0 if tol is None else float(tol)
+    if typed_only:
+        fixed = _generic_setup(kernels, prep, method, dim, typed_only)
+    else:
+        key = (method, id(prep.point_idx), id(prep.rows), id(prep.cov))
+        setups = prep.desc.setups
+        hit = setups.get(key)
+        if hit is None or hit[0] is not prep.cov:  # (the arrays behind the ids live as long as desc)
+            if len(setups) >= 4 * _MAX_COVARIANCES:  # one entry per covariance seen: bounded as their cache
+                setups.clear()
+            hit = setups[key] = (prep.cov, _generic_setup(kernels, prep, method, dim))
+        fixed = hit[1]
+    if method == "paper":
+        return kernels.paper_rows, (tol_user, RELATIVE_TOL, *fixed, max_iter)
+    return kernels.exact_rows, (tol_user, RELATIVE_TOL, KKT_TOL, *fixed, max_iter)
+
+
+def _generic_setup(kernels: Any, prep: _Prepared, method: str, dim: int, typed_only: bool = False) -> tuple:
+    """The generic kernel's arguments that :func:`_kernel_args` keeps (all but tolerances and ``max_iter``).
+
+    ``typed_only``: the lists of products empty (a call with no rows), so that
+    a check of the kernel's types compiles nothing.
+    """
     desc = prep.desc
+    cov = prep.cov
     shared = (
-        prep.cov.cov,
-        prep.cov.diagonal,
-        *prep.cov.white_nonzeros,
         desc.axis_code,
         desc.axes,
         desc.seg_start,
@@ -725,17 +757,20 @@ def _kernel_args(kernels: Any, prep: _Prepared, method: str, dim: int, max_iter:
         prep.point_idx,
         prep.rows,
         dim,
-        max_iter,
     )
-    tol_user = -1.0 if tol is None else float(tol)
+    dof = desc.moves.shape[1]
     if method == "paper":
-        return kernels.paper_rows, (tol_user, RELATIVE_TOL) + shared
+        if typed_only:
+            products: tuple = (_NO_PLAN, _NO_PLAN, np.zeros(0))
+        else:
+            m = len(prep.rows)
+            products = kernels.paper_products(m, dof, prep.rows, prep.point_idx, desc.moves, cov.cov)
+        return (cov.cov, cov.diagonal, *cov.white_nonzeros, *shared, *products)
     # where a kernel may be generated for the linkage, the generic kernel computes what the
     # generated one does, bit for bit: the full factor, and the range-space step where Gershgorin
     # certifies convexity. Elsewhere the marginal factor, and the sparse step of the augmented
     # Hessian (``_elimination``), with the null-space step where it proves nothing
     certify = desc.serial and prep.point_axes is None
-    cov = prep.cov
     if certify:
         rank, nonzeros, diagonal = cov.factor.shape[1], cov.factor_nonzeros, cov.factor_diagonal
         plan = _NO_PLAN
@@ -743,8 +778,12 @@ def _kernel_args(kernels: Any, prep: _Prepared, method: str, dim: int, max_iter:
         moving = desc.moves[prep.point_idx].any(axis=0)
         rank, nonzeros, diagonal = _marginal_factor(cov, moving, len(prep.rows))
         plan = _plan(desc.moves, prep.point_idx, prep.rows, rank, nonzeros)
-    middle = (tol_user, RELATIVE_TOL, KKT_TOL, rank, *nonzeros, diagonal, certify, plan)
-    return kernels.exact_rows, middle + shared
+    if typed_only:
+        products = (_NO_PLAN,) * 12
+    else:
+        products = kernels.exact_products(dof, rank, prep.point_idx, desc.slide, desc.moves, *nonzeros[:2])
+    factor = (rank, *nonzeros, diagonal, certify, plan)
+    return (*factor, cov.cov, cov.diagonal, *cov.white_nonzeros, *shared, *products)
 
 
 _NO_PLAN = np.zeros(0, dtype=np.int64)
@@ -855,7 +894,7 @@ def _generic_call(kernels: Any, prep: _Prepared, method: str) -> tuple[Any, tupl
     The types do not depend on the linkage, so one compile serves every call.
     """
     dim = prep.desc.dim
-    kernel, middle = _kernel_args(kernels, prep, method, dim, 1, None)
+    kernel, middle = _kernel_args(kernels, prep, method, dim, 1, None, typed_only=True)
     theta0, targets, lens = _inputs(prep)
     n_points = prep.desc.seg_start.shape[0]
     outs = (
@@ -944,6 +983,7 @@ def _compile_generic(method: str) -> None:
     prep = _prepare(arm, np.zeros(2), np.zeros(2), None, None, None, None)
     kernel, args = _generic_call(kernels, prep, method)
     kernel(*args)
+    _kernel_args(kernels, prep, method, prep.desc.dim, 1, None)  # and the lists it is given (cached too)
 
 
 def _note_compiling() -> None:
