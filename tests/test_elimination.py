@@ -252,8 +252,11 @@ def test_the_inverse_bound_bounds_the_factors_inverse(seed, rank, m, cond):
     ymax, xmax = np.empty(B), np.empty(B)
     args = (int(p["rank"]), p["col_ptr"], p["ent_row"], lx, y, x)
     kern._inverse_bound(n, *args, ymax, xmax)
-    lam_min = np.linalg.eigvalsh(k)[:, 0]
-    assert np.all(ymax[:n] * xmax[:n] * (1.0 + 1e-9) >= 1.0 / lam_min)  # (eigvalsh's rounding)
+    eig = np.linalg.eigvalsh(k)
+    # the true lambda_min is at most eigvalsh's plus its error, a small multiple of u |K|_2 (a bound
+    # that is tight, as it may be on a diagonally dominant K, is met to that rounding only)
+    lam_min = eig[:, 0] + 64.0 * np.finfo(float).eps * eig[:, -1]
+    assert np.all(ymax[:n] * xmax[:n] * lam_min >= 1.0)
     for i in range(n):
         one = factor_lanes(plan, k[i : i + 1])[0]
         y1, x1 = np.empty(2), np.empty(2)
