@@ -118,7 +118,7 @@ def run_step(hz, g, z, c, plan):
     gl[:, idx, idx] = 1.0 / gl[:, idx, idx]  # the kernels' factors hold reciprocal pivots
     nnz = int(plan[2])
     args = dict(
-        HZ=blocked(hz),
+        HK=blocked(hz.reshape(n, -1)[:, unpack(plan)["ent_src"]]),  # HZ at the factor's entries
         G=blocked(g),
         GR=blocked(gram),
         GL=blocked(gl),
@@ -331,3 +331,53 @@ def test_the_plans_gram_matrix_has_the_dense_ones_bits(seed, rank, m):
     for i in range(n):
         kern._gram_plan(1, m, rank, blocked(g[i : i + 1]), alone, plan)
         np.testing.assert_array_equal(unblocked(alone, 1, (m, m))[0][lower], got[i])
+
+
+@pytest.mark.parametrize("full", [False, True], ids=["diagonal", "full"])
+@pytest.mark.parametrize("n", [1, 37])
+def test_the_packed_hessian_is_the_dense_one_at_the_factors_entries_bit_for_bit(rng, full, n):
+    """``_packed_hessian`` (HZ = I + L^T H L at the plan's entries only) gives ``_lagrangian_hessian``'s
+    dense HZ there, bit for bit, for one posture (scalar statements) and a block, with a diagonal and a
+    full covariance on the whole body; ``_unpack_hessian`` gives the whole dense HZ back."""
+    kern = pytest.importorskip("rectipose.rectify._kernels")
+    from rectipose import models
+    from rectipose.rectify import fast
+
+    B = kern.BLOCK
+    body = models.whole_body()
+    sd = np.where(body.is_slide, 20.0, 0.15)
+    corr = 0.3 ** np.abs(np.subtract.outer(np.arange(body.dof), np.arange(body.dof)))
+    cov = corr * np.outer(sd, sd) if full else np.diag(sd**2)
+    pts = body.forward(np.zeros(body.dof))
+    target = {p: pts[body.point_names.index(p)] for p in ("right_hand", "left_hand", "left_ankle")}
+    prep = fast._prepare(body, np.zeros(body.dof), target, cov, None, None, None)
+    kernel, args = fast._kernel_args(kern, prep, "exact", body.dim, 1, None)
+    a = dict(zip(list(kernel.py_func.__code__.co_varnames)[3:], args))
+    plan, dof, rank = a["plan"], body.dof, a["rank"]
+    assert plan.shape[0] > 0 and a["l_diag"] == (not full)
+    # H: symmetric, nonzero where some constrained point is moved by both coordinates
+    moved = body.moves[prep.point_idx].astype(int)
+    coupled = (moved.T @ moved) > 0
+    h = rng.normal(size=(n, dof, dof))
+    h = np.where(coupled, h + np.swapaxes(h, 1, 2), 0.0)
+    lists = [a[k] for k in ("tz", "tp_t", "tp_h", "tp_e")]
+    lval = (a["l_row"], a["l_val"], a["l_diag"])
+    T, HZ = np.zeros(dof * rank * B), np.full(rank * rank * B, np.nan)
+    kern._lagrangian_hessian(n, dof, rank, blocked(h), *lists, a["hp_o"], a["hp_t"], a["hp_e"], *lval, T, HZ)
+    nnz = int(plan[2])
+    HK = np.full(nnz * B, np.nan)
+    T2 = np.zeros(dof * rank * B)
+    kern._packed_hessian(
+        n, dof, rank, blocked(h), *lists, a["hp_c"], a["hp_t"], a["hp_e"], *lval, plan, T2, HK
+    )
+    dense = unblocked(HZ, n, (rank * rank,))
+    ent_src = unpack(plan)["ent_src"]
+    np.testing.assert_array_equal(unblocked(HK, n, (nnz,)), dense[:, ent_src])
+    # and NumPy's I + L^T H L (l_row, l_col, l_val: the factor's nonzeros)
+    fac = np.zeros((dof, rank))
+    fac[a["l_row"], a["l_col"]] = a["l_val"]
+    ref = np.eye(rank) + np.swapaxes(fac, 0, 1)[None] @ h @ fac[None]
+    np.testing.assert_allclose(dense.reshape(n, rank, rank), ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+    HZ2 = np.full(rank * rank * B, np.nan)
+    kern._unpack_hessian(n, rank, plan, HK, HZ2)
+    np.testing.assert_array_equal(unblocked(HZ2, n, (rank * rank,)), dense)

@@ -1778,14 +1778,16 @@ def _whitening_products(dof, rank, coupled, t_used, l_row, l_col):
 
 
 @njit(cache=_CACHE, fastmath=_FM)
-def exact_products(dof, rank, point_idx, slide, moves, l_row, l_col):
+def exact_products(dof, rank, point_idx, slide, moves, l_row, l_col, plan):
     """The lists :func:`exact_rows` iterates over, made once per linkage, factor and set of targets.
 
     ``point_idx`` are the constrained points, ``l_row``, ``l_col`` the nonzeros
-    of the kernel's covariance factor ``L (dof, rank)``. Returns the Hessian's
-    entries (:func:`_hessian_pairs`: ``hp_ptr, hp_k, hp_l, hp_how, hp_mirror``)
-    and the whitening's products (:func:`_whitening_products`: ``tz, tp_t,
-    tp_h, tp_e, hp_o, hp_t, hp_e``), twelve int64 arrays.
+    of the kernel's covariance factor ``L (dof, rank)``, ``plan`` the sparse
+    step's (or empty). Returns the Hessian's entries (:func:`_hessian_pairs`:
+    ``hp_ptr, hp_k, hp_l, hp_how, hp_mirror``), the whitening's products
+    (:func:`_whitening_products`: ``tz, tp_t, tp_h, tp_e, hp_o, hp_t, hp_e``)
+    and ``hp_c``, the entry of the plan's factor each ``hp_o`` lands in (empty
+    without a plan): thirteen int64 arrays.
     """
     hp_ptr, hp_k, hp_l, hp_how, hp_mirror = _hessian_pairs(dof, point_idx, slide, moves)
     # coupled[k, l] 1 where some constrained point is moved by coordinates k and l both
@@ -1802,7 +1804,20 @@ def exact_products(dof, rank, point_idx, slide, moves, l_row, l_col):
         for k in range(dof):
             t_used[k, l_col[e]] = 1 if coupled[k, l_row[e]] != 0 else t_used[k, l_col[e]]
     tz, tp_t, tp_h, tp_e, hp_o, hp_t, hp_e = _whitening_products(dof, rank, coupled, t_used, l_row, l_col)
-    return hp_ptr, hp_k, hp_l, hp_how, hp_mirror, tz, tp_t, tp_h, tp_e, hp_o, hp_t, hp_e
+    hp_c = np.empty(hp_o.shape[0] if plan.shape[0] > 0 else 0, dtype=np.int64)
+    if plan.shape[0] > 0:
+        ent_src = _plan_array(plan, 3)
+        pos = np.full(rank * rank, -1, dtype=np.int64)
+        for e in range(ent_src.shape[0]):
+            ga = ent_src[e] // rank
+            gb = ent_src[e] - ga * rank
+            pos[ga * rank + gb] = e
+            pos[gb * rank + ga] = e
+        for i in range(hp_o.shape[0]):
+            hp_c[i] = pos[hp_o[i]]
+            if hp_c[i] < 0:
+                raise ValueError("a product of L^T H L outside the plan's pattern")
+    return hp_ptr, hp_k, hp_l, hp_how, hp_mirror, tz, tp_t, tp_h, tp_e, hp_o, hp_t, hp_e, hp_c
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
@@ -1907,6 +1922,92 @@ def _lagrangian_hessian(n, dof, rank, H, tz, tp_t, tp_h, tp_e, hp_o, hp_t, hp_e,
             Ht = HZ[(r * rank + s2) * B :]
             for b in range(n):
                 Ho[b] = Ht[b]
+
+
+@njit(cache=_CACHE, fastmath=_FM, _nrt=False)
+def _packed_hessian(
+    n, dof, rank, H, tz, tp_t, tp_h, tp_e, hp_c, hp_t, hp_e, l_row, l_val, l_diag, plan, T, HK
+):
+    """:func:`_lagrangian_hessian`'s ``HZ`` at the entries of the plan's factor only: ``HK[e]``.
+
+    The same products in the same order, so the same bits as the dense ``HZ``
+    at those entries (``HZ``'s pattern is within the factor's); what the dense
+    form costs beyond them (the other entries, the mirror, reading them back
+    from a matrix larger than the cache) is left out. ``hp_c``: the entry each
+    product of ``L^T T`` lands in (:func:`exact_products`).
+    """
+    B = BLOCK
+    col_ptr = _plan_array(plan, 1)
+    ent_src = _plan_array(plan, 3)
+    nnz = ent_src.shape[0]
+    if l_diag:
+        # column s of L is l_val[s] at row l_row[s]; entry e is (hi, lo) of HZ's lower triangle
+        for e in range(nnz):
+            ga = ent_src[e] // rank
+            gb = ent_src[e] - ga * rank
+            hi = max(ga, gb)
+            lo = min(ga, gb)
+            v = l_val[hi] * l_val[lo]
+            h = (l_row[hi] * dof + l_row[lo]) * B
+            if n == 1:  # (one posture: a statement, not a loop; the same bits)
+                HK[e * B] = v * H[h]
+                continue
+            Ho = HK[e * B :]
+            Hk = H[h:]
+            for b in range(n):
+                Ho[b] = v * Hk[b]
+    else:
+        # T = H L (dof x rank), as _lagrangian_hessian
+        for i in range(tz.shape[0]):
+            To = T[tz[i] * B :]
+            for b in range(n):
+                To[b] = 0.0
+        for i in range(tp_t.shape[0]):
+            v = l_val[tp_e[i]]
+            if n == 1:
+                T[tp_t[i] * B] += H[tp_h[i] * B] * v
+                continue
+            To = T[tp_t[i] * B :]
+            Hk = H[tp_h[i] * B :]
+            for b in range(n):
+                To[b] += Hk[b] * v
+        for e in range(nnz):
+            Ho = HK[e * B :]
+            for b in range(n):
+                Ho[b] = 0.0
+        for i in range(hp_c.shape[0]):
+            v = l_val[hp_e[i]]
+            if n == 1:
+                HK[hp_c[i] * B] += v * T[hp_t[i] * B]
+                continue
+            Ho = HK[hp_c[i] * B :]
+            Tk = T[hp_t[i] * B :]
+            for b in range(n):
+                Ho[b] += v * Tk[b]
+    for p in range(rank):
+        Ho = HK[col_ptr[p] * B :]  # the diagonal entry of column p
+        for b in range(n):
+            Ho[b] = 1.0 + Ho[b]
+
+
+@njit(cache=_CACHE, fastmath=_FM, _nrt=False)
+def _unpack_hessian(n, rank, plan, HK, HZ):
+    """The dense ``HZ`` (both triangles, zero off the pattern) from :func:`_packed_hessian`'s ``HK``."""
+    B = BLOCK
+    ent_src = _plan_array(plan, 3)
+    for r in range(rank * rank):
+        Ho = HZ[r * B :]
+        for b in range(n):
+            Ho[b] = 0.0
+    for e in range(ent_src.shape[0]):
+        ga = ent_src[e] // rank
+        gb = ent_src[e] - ga * rank
+        He = HK[e * B :]
+        Ha = HZ[(ga * rank + gb) * B :]
+        Hb = HZ[(gb * rank + ga) * B :]
+        for b in range(n):
+            Ha[b] = He[b]
+            Hb[b] = He[b]
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
@@ -2598,7 +2699,7 @@ def _augmented_step(
     m,
     rank,
     plan,
-    HZ,
+    HK,
     G,
     GR,
     GL,
@@ -2621,6 +2722,8 @@ def _augmented_step(
     ST,
 ):
     """Newton's step from the sparse factor of ``K = HZ + rho G^T G`` (``_elimination``'s plan).
+
+    ``HK``: ``HZ`` at the factor's entries (:func:`_packed_hessian`).
 
     ``lambda_min(K) > s``, with ``s`` above the reference's convexity threshold
     and its margin (``s`` bounds ``|RR_ii|`` by ``|HZ|_F``) and the factor's
@@ -2656,8 +2759,8 @@ def _augmented_step(
     for b in range(na):
         RHO[b] = 0.0
         ACC[b] = 0.0
-    for r in range(rank):
-        Hr = HZ[(r * rank + r) * B :]
+    for p in range(rank):
+        Hr = HK[col_ptr[p] * B :]  # a diagonal entry (the max is the same in any order)
         for b in range(na):
             RHO[b] = max(RHO[b], abs(Hr[b]))
     for q in range(m):
@@ -2679,12 +2782,35 @@ def _augmented_step(
         Gq = GR[(q * m + q) * B :]
         for b in range(na):
             ACC[b] += Gq[b]
+    # (in the order of the entries, the diagonal of each column first, weight 1, then the others,
+    # weight 2; where a column has several, four a pass: the same sums, a quarter of the stores)
     for p in range(rank):
-        for e in range(col_ptr[p], col_ptr[p + 1]):
-            He = HZ[ent_src[e] * B :]
-            w = 1.0 if e == col_ptr[p] else 2.0
+        e0 = col_ptr[p]
+        e1 = col_ptr[p + 1]
+        if na == 1:  # (one posture: statements, not loops; the same bits)
+            acc = SHF[0]
+            for e in range(e0, e1):
+                h = HK[e * B]
+                acc += (1.0 if e == e0 else 2.0) * (h * h)
+            SHF[0] = acc
+            continue
+        He = HK[e0 * B :]
+        for b in range(na):
+            SHF[b] += 1.0 * (He[b] * He[b])
+        e = e0 + 1
+        while e + 4 <= e1:
+            H0, H1 = HK[e * B :], HK[(e + 1) * B :]
+            H2, H3 = HK[(e + 2) * B :], HK[(e + 3) * B :]
             for b in range(na):
-                SHF[b] += w * (He[b] * He[b])
+                SHF[b] = (
+                    ((SHF[b] + 2.0 * (H0[b] * H0[b])) + 2.0 * (H1[b] * H1[b])) + 2.0 * (H2[b] * H2[b])
+                ) + 2.0 * (H3[b] * H3[b])
+            e += 4
+        while e < e1:
+            He = HK[e * B :]
+            for b in range(na):
+                SHF[b] += 2.0 * (He[b] * He[b])
+            e += 1
     for b in range(na):
         norm = math.sqrt(SHF[b]) + RHO[b] * ACC[b]  # >= |K|_2
         SHF[b] = _CONVEX_EIG + _CONVEX_MARGIN * (1.0 + math.sqrt(SHF[b])) + rounding * norm
@@ -2705,7 +2831,7 @@ def _augmented_step(
             Gb = G[(q * rank + gb) * B :]
             for b in range(na):
                 ACC[b] += Ga[b] * Gb[b]
-        He = HZ[src * B :]
+        He = HK[e * B :]
         for b in range(na):
             Ke[b] = He[b] + RHO[b] * ACC[b]
     # K's factor, and 1 / lambda_min(K) <= |L^-1|_1 |L^-1|_inf <= the comparison-matrix bound
@@ -3059,6 +3185,7 @@ def exact_rows(
     hp_o,
     hp_t,
     hp_e,
+    hp_c,
     max_iter,
     th_out,
     pts_out,
@@ -3077,7 +3204,7 @@ def exact_rows(
     like every other row (``False``); ``plan``: where not empty, the packed plan of
     :mod:`._elimination`, whose sparse step (:func:`_augmented_step`) every block
     takes first; the rows that lack its proof of convexity take the null-space
-    step; ``hp_*`` to ``hp_e``, the Hessian's entries and the whitening's
+    step; ``hp_*`` to ``hp_c``, the Hessian's entries and the whitening's
     products that may be nonzero (:func:`exact_products`, made once per linkage,
     factor and set of targets). ``state_out`` 1 marks rows for NumPy.
     """
@@ -3226,11 +3353,12 @@ def exact_rows(
     # the sparse step's arrays (an empty plan: none)
     sparse = plan.shape[0] > 0
     nnz = plan[2] if sparse else 0
-    ws3 = np.empty((3 * nnz + m * rank + rank + 3) * B + 1024 * 7)
+    ws3 = np.empty((4 * nnz + m * rank + rank + 3) * B + 1024 * 8)
     o = 0
     KX, o = _carve(ws3, o, nnz * B, 1)
     LX, o = _carve(ws3, o, nnz * B, 2)
     LS, o = _carve(ws3, o, nnz * B, 7)
+    HK, o = _carve(ws3, o, nnz * B, 8)
     XQ, o = _carve(ws3, o, m * rank * B, 3)
     YP, o = _carve(ws3, o, rank * B, 4)
     RHO, o = _carve(ws3, o, B, 5)
@@ -3385,17 +3513,39 @@ def exact_rows(
                 hp_mirror,
                 H,
             )
-            _lagrangian_hessian(
-                na, dof, rank, H, tz, tp_t, tp_h, tp_e, hp_o, hp_t, hp_e, l_row, l_val, l_diag, T, HZ
-            )
+            if sparse:  # (a plan only where there is a null space)
+                _packed_hessian(
+                    na,
+                    dof,
+                    rank,
+                    H,
+                    tz,
+                    tp_t,
+                    tp_h,
+                    tp_e,
+                    hp_c,
+                    hp_t,
+                    hp_e,
+                    l_row,
+                    l_val,
+                    l_diag,
+                    plan,
+                    T,
+                    HK,
+                )
+            else:
+                _lagrangian_hessian(
+                    na, dof, rank, H, tz, tp_t, tp_h, tp_e, hp_o, hp_t, hp_e, l_row, l_val, l_diag, T, HZ
+                )
             certain = False  # some rows have the certificate
             uncertain = na
             if nn > 0 and sparse:
                 uncertain = _augmented_step(
-                    na, m, rank, plan, HZ, G, GR, GL, CC, Z, KX, LX, LS, XQ, YP, RHO, SHF, SG, SGL, OKA,
+                    na, m, rank, plan, HK, G, GR, GL, CC, Z, KX, LX, LS, XQ, YP, RHO, SHF, SG, SGL, OKA,
                     ZERO, ACC, DZ, LAMN, ST,
                 )  # fmt: skip
                 if uncertain > 0:  # kept, with the states, for the slots it stands for (below)
+                    _unpack_hessian(na, rank, plan, HK, HZ)  # the dense HZ the null-space step takes
                     _copy_rows(na, rank, DZ, DZR)
                     _copy_rows(na, m, LAMN, LAMR)
                     _copy_rows(na, 1, ST, RHO)

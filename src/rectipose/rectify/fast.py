@@ -779,9 +779,11 @@ def _generic_setup(kernels: Any, prep: _Prepared, method: str, dim: int, typed_o
         rank, nonzeros, diagonal = _marginal_factor(cov, moving, len(prep.rows))
         plan = _plan(desc.moves, prep.point_idx, prep.rows, rank, nonzeros)
     if typed_only:
-        products = (_NO_PLAN,) * 12
+        products = (_NO_PLAN,) * 13
     else:
-        products = kernels.exact_products(dof, rank, prep.point_idx, desc.slide, desc.moves, *nonzeros[:2])
+        products = kernels.exact_products(
+            dof, rank, prep.point_idx, desc.slide, desc.moves, *nonzeros[:2], plan
+        )
     factor = (rank, *nonzeros, diagonal, certify, plan)
     return (*factor, cov.cov, cov.diagonal, *cov.white_nonzeros, *shared, *products)
 
