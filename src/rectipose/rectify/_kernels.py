@@ -2815,23 +2815,46 @@ def _augmented_step(
         norm = math.sqrt(SHF[b]) + RHO[b] * ACC[b]  # >= |K|_2
         SHF[b] = _CONVEX_EIG + _CONVEX_MARGIN * (1.0 + math.sqrt(SHF[b])) + rounding * norm
     # K's entries
+    # (the sum over the rows of G that reach both coordinates, in order from 0.0; three rows a pass,
+    # as a whole point's: the same sums, a third of the stores, none where there are just three)
     for e in range(nnz):
         src = ent_src[e]
         ga = src // rank
         gb = src - ga * rank
         Ke = KX[e * B :]
+        He = HK[e * B :]
+        t0 = gg_ptr[e]
+        t1 = gg_ptr[e + 1]
+        if na == 1:  # (one posture: statements, not loops; the same bits)
+            acc = 0.0
+            for t in range(t0, t1):
+                q = gg_row[t]
+                acc += G[(q * rank + ga) * B] * G[(q * rank + gb) * B]
+            KX[e * B] = HK[e * B] + RHO[0] * acc
+            continue
+        if t1 - t0 == 3:
+            A0, B0 = G[(gg_row[t0] * rank + ga) * B :], G[(gg_row[t0] * rank + gb) * B :]
+            A1, B1 = G[(gg_row[t0 + 1] * rank + ga) * B :], G[(gg_row[t0 + 1] * rank + gb) * B :]
+            A2, B2 = G[(gg_row[t0 + 2] * rank + ga) * B :], G[(gg_row[t0 + 2] * rank + gb) * B :]
+            for b in range(na):
+                Ke[b] = He[b] + RHO[b] * (((0.0 + A0[b] * B0[b]) + A1[b] * B1[b]) + A2[b] * B2[b])
+            continue
         for b in range(na):
             ACC[b] = 0.0
-        for t in range(gg_ptr[e], gg_ptr[e + 1]):
-            q = gg_row[t]
-            if na == 1:  # (one posture: a statement, not a loop; the same bits)
-                ACC[0] += G[(q * rank + ga) * B] * G[(q * rank + gb) * B]
-                continue
-            Ga = G[(q * rank + ga) * B :]
-            Gb = G[(q * rank + gb) * B :]
+        t = t0
+        while t + 3 <= t1:
+            A0, B0 = G[(gg_row[t] * rank + ga) * B :], G[(gg_row[t] * rank + gb) * B :]
+            A1, B1 = G[(gg_row[t + 1] * rank + ga) * B :], G[(gg_row[t + 1] * rank + gb) * B :]
+            A2, B2 = G[(gg_row[t + 2] * rank + ga) * B :], G[(gg_row[t + 2] * rank + gb) * B :]
+            for b in range(na):
+                ACC[b] = ((ACC[b] + A0[b] * B0[b]) + A1[b] * B1[b]) + A2[b] * B2[b]
+            t += 3
+        while t < t1:
+            Ga = G[(gg_row[t] * rank + ga) * B :]
+            Gb = G[(gg_row[t] * rank + gb) * B :]
             for b in range(na):
                 ACC[b] += Ga[b] * Gb[b]
-        He = HK[e * B :]
+            t += 1
         for b in range(na):
             Ke[b] = He[b] + RHO[b] * ACC[b]
     # K's factor, and 1 / lambda_min(K) <= |L^-1|_1 |L^-1|_inf <= the comparison-matrix bound
