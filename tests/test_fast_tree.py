@@ -378,3 +378,33 @@ def test_the_marginal_factor_keeps_the_blocks_of_a_block_diagonal_covariance():
     in_second = np.any(fac[4:] != 0.0, axis=0)
     assert not np.any(in_first & in_second)
     assert in_first.sum() == in_second.sum() == 3
+
+
+@pytest.mark.parametrize("method", ["paper", "exact"])
+def test_a_correlated_group_beyond_the_targets_leaves_a_diagonal_factor_in_row_order(method):
+    """A diagonal covariance but for correlations among coordinates that move no constrained point
+    (the left arm's, with the right hand targeted): the exact kernel's factor has one nonzero per
+    column, which it reads as diagonal (column ``s`` at row ``l_row[s]``), so its columns must be in
+    the order of their rows; the kernels serve every row and give the reference's answers. (Its
+    columns came in the order of their correlation groups, and every row went to NumPy.)"""
+    from rectipose.rectify import fast
+
+    body = models.whole_body()
+    sd = np.where(body.is_slide, 20.0, 0.15)
+    cov = np.diag(sd**2)
+    right, left = body.point_names.index("right_hand"), body.point_names.index("left_hand")
+    beyond = np.flatnonzero((body.moves[left] != 0) & (body.moves[right] == 0))
+    assert beyond.size >= 4
+    cov[np.ix_(beyond, beyond)] = 0.5 * np.outer(sd[beyond], sd[beyond])
+    cov[beyond, beyond] = sd[beyond] ** 2
+    rng = np.random.default_rng(0)
+    n = 40
+    theta = np.where(body.is_slide, 0.0, 0.2) + rng.normal(0.0, 1.0, (n, body.dof)) * sd
+    pts = body.forward(theta + rng.normal(0.0, 0.5, theta.shape) * sd)
+    target = {"right_hand": pts[:, right]}
+    prep = fast._prepare(body, theta[0], {"right_hand": pts[0, right]}, cov, None, None, None)
+    _, (_, cols, _), diagonal = fast._marginal_factor(prep.cov, body.moves[right] != 0, 3)
+    assert diagonal and np.array_equal(cols, np.arange(cols.size))
+    got, ref = both(body, theta, target, cov, method=method)
+    assert_same(got, ref, body)
+    assert got._extra["fallback_rows"] <= 0.1 * n

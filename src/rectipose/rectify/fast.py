@@ -387,7 +387,7 @@ def _covariance(cov: Any, dof: int) -> _Covariance:
         factor=np.ascontiguousarray(fac),
         white=np.ascontiguousarray(white),
         diagonal=bool(np.count_nonzero(full - np.diag(np.diag(full))) == 0),
-        factor_diagonal=bool(np.all(np.count_nonzero(fac, axis=0) == 1)),
+        factor_diagonal=_one_per_column_in_row_order(fac),
         factor_nonzeros=_nonzeros(fac),
         white_nonzeros=_nonzeros(white),
         inv_sd=1.0 / math.sqrt(scale),
@@ -397,6 +397,13 @@ def _covariance(cov: Any, dof: int) -> _Covariance:
         _covariances.pop(next(iter(_covariances)))
     _covariances[key] = entry
     return entry
+
+
+def _one_per_column_in_row_order(fac: np.ndarray) -> bool:
+    """Whether the kernels may read ``fac`` as diagonal: one nonzero a column, at rising rows."""
+    if not np.all(np.count_nonzero(fac, axis=0) == 1):
+        return False
+    return bool(np.all(np.diff(np.argmax(fac != 0.0, axis=0)) > 0))
 
 
 def _condition(fac: np.ndarray) -> float:
@@ -880,7 +887,14 @@ def _marginal_factor(cov: _Covariance, moving: np.ndarray, m: int) -> tuple[int,
             fac = fac[:, np.flatnonzero(np.any(fac[moving] != 0.0, axis=0))]
         else:
             fac = np.hstack([_row_space_basis(fac[:, cols], moving) for cols in _column_groups(fac)])
-        hit = (fac.shape[1], _nonzeros(fac), bool(np.all(np.count_nonzero(fac, axis=0) == 1)))
+        one = bool(np.all(np.count_nonzero(fac, axis=0) == 1))
+        if one:
+            # the kernels read a factor with one nonzero per column as a diagonal one: column s at
+            # row l_row[s], its nonzeros sorted by row. The groups' bases may come in another order
+            # (a correlated group beyond the targets drops out between two that move them), so the
+            # columns are put in the order of their rows (the same L L^T: z permuted)
+            fac = fac[:, np.argsort(np.argmax(fac != 0.0, axis=0), kind="stable")]
+        hit = (fac.shape[1], _nonzeros(fac), one)
         if len(cov.marginal) >= _MAX_COVARIANCES:
             cov.marginal.clear()
         cov.marginal[key] = hit
