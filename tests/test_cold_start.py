@@ -46,7 +46,8 @@ SCRIPT = textwrap.dedent(
             "compiling": ("generic", method) in fast._compiling,
         }
     k = fast._kernels
-    out["signatures_here"] = len(k.paper_rows.signatures) + len(k.exact_rows.signatures)
+    made = (k.paper_rows, k.exact_rows, k.paper_products, k.exact_products)
+    out["signatures_here"] = sum(len(f.signatures) for f in made)
     if sys.argv[1] == "wait":  # the child compiles the paper kernel into the cache; the next call loads it
         fast._compiling.pop(("generic", "exact")).kill()
         out["compiled"] = fast.wait_for_compiles(timeout=900)
@@ -88,6 +89,7 @@ def test_after_the_background_compile_a_small_batch_takes_the_compiled_kernel(tm
     out = run_cold(tmp_path, "wait")
     assert out["compiled"] and out["after"] == "numba" and out["after_same"]
     assert any((tmp_path / "numba").rglob("*paper_rows*.nbi"))
+    assert any((tmp_path / "numba").rglob("*paper_products*.nbi"))  # (the lists the kernel takes, too)
 
 
 @pytest.fixture

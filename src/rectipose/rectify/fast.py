@@ -765,34 +765,52 @@ def _generic_setup(kernels: Any, prep: _Prepared, method: str, dim: int, typed_o
         prep.rows,
         dim,
     )
-    dof = desc.moves.shape[1]
+    if typed_only:
+        products: tuple = (_NO_PLAN, _NO_PLAN, np.zeros(0)) if method == "paper" else (_NO_PLAN,) * 13
+    else:
+        make, args = _products_call(kernels, prep, method)
+        products = make(*args)
     if method == "paper":
-        if typed_only:
-            products: tuple = (_NO_PLAN, _NO_PLAN, np.zeros(0))
-        else:
-            m = len(prep.rows)
-            products = kernels.paper_products(m, dof, prep.rows, prep.point_idx, desc.moves, cov.cov)
         return (cov.cov, cov.diagonal, *cov.white_nonzeros, *shared, *products)
-    # where a kernel may be generated for the linkage, the generic kernel computes what the
-    # generated one does, bit for bit: the full factor, and the range-space step where Gershgorin
-    # certifies convexity. Elsewhere the marginal factor, and the sparse step of the augmented
-    # Hessian (``_elimination``), with the null-space step where it proves nothing
+    return (*_exact_factor(prep), cov.cov, cov.diagonal, *cov.white_nonzeros, *shared, *products)
+
+
+def _exact_factor(prep: _Prepared) -> tuple:
+    """The exact kernel's factor: ``rank, l_row, l_col, l_val, l_diag, certify, plan``.
+
+    Where a kernel may be generated for the linkage, the generic kernel computes what the
+    generated one does, bit for bit: the full factor, and the range-space step where Gershgorin
+    certifies convexity. Elsewhere the marginal factor, and the sparse step of the augmented
+    Hessian (``_elimination``), with the null-space step where it proves nothing.
+    """
+    desc, cov = prep.desc, prep.cov
     certify = desc.serial and prep.point_axes is None
     if certify:
-        rank, nonzeros, diagonal = cov.factor.shape[1], cov.factor_nonzeros, cov.factor_diagonal
-        plan = _NO_PLAN
-    else:
-        moving = desc.moves[prep.point_idx].any(axis=0)
-        rank, nonzeros, diagonal = _marginal_factor(cov, moving, len(prep.rows))
-        plan = _plan(desc.moves, prep.point_idx, prep.rows, rank, nonzeros)
-    if typed_only:
-        products = (_NO_PLAN,) * 13
-    else:
-        products = kernels.exact_products(
-            dof, rank, prep.point_idx, desc.slide, desc.moves, *nonzeros[:2], plan
+        return (cov.factor.shape[1], *cov.factor_nonzeros, cov.factor_diagonal, certify, _NO_PLAN)
+    moving = desc.moves[prep.point_idx].any(axis=0)
+    rank, nonzeros, diagonal = _marginal_factor(cov, moving, len(prep.rows))
+    plan = _plan(desc.moves, prep.point_idx, prep.rows, rank, nonzeros)
+    return (rank, *nonzeros, diagonal, certify, plan)
+
+
+def _products_call(kernels: Any, prep: _Prepared, method: str) -> tuple[Any, tuple]:
+    """The compiled function making the lists of products for the generic kernel, and its arguments.
+
+    :func:`._kernels.paper_products` or :func:`._kernels.exact_products`.
+    """
+    desc = prep.desc
+    dof = desc.moves.shape[1]
+    if method == "paper":
+        return kernels.paper_products, (
+            len(prep.rows),
+            dof,
+            prep.rows,
+            prep.point_idx,
+            desc.moves,
+            prep.cov.cov,
         )
-    factor = (rank, *nonzeros, diagonal, certify, plan)
-    return (*factor, cov.cov, cov.diagonal, *cov.white_nonzeros, *shared, *products)
+    rank, l_row, l_col, _, _, _, plan = _exact_factor(prep)
+    return kernels.exact_products, (dof, rank, prep.point_idx, desc.slide, desc.moves, l_row, l_col, plan)
 
 
 _NO_PLAN = np.zeros(0, dtype=np.int64)
@@ -958,6 +976,8 @@ def _kernels_ready(kernels: Any, prep: _Prepared, method: str, backend: str) -> 
         return False  # still compiling elsewhere
     kernel, args = _generic_call(kernels, prep, method)
     state = _generic_state(kernel, args)
+    if state == "ready":  # and the function that makes the lists the kernel takes
+        state = _generic_state(*_products_call(kernels, prep, method))
     if state == "ready":
         _generic_ready[method] = True
         return True
@@ -972,6 +992,8 @@ def _kernels_ready(kernels: Any, prep: _Prepared, method: str, backend: str) -> 
         except Exception:  # noqa: BLE001 - subprocess.TimeoutExpired: a stuck compile; compile here
             pass
     kernel(*args)  # compiles here if the child failed (or was never started)
+    make, args = _products_call(kernels, prep, method)
+    make(*args)
     _generic_ready[method] = True
     return True
 
@@ -999,7 +1021,8 @@ def _compile_generic(method: str) -> None:
     prep = _prepare(arm, np.zeros(2), np.zeros(2), None, None, None, None)
     kernel, args = _generic_call(kernels, prep, method)
     kernel(*args)
-    _kernel_args(kernels, prep, method, prep.desc.dim, 1, None)  # and the lists it is given (cached too)
+    make, args = _products_call(kernels, prep, method)
+    make(*args)  # and the function that makes the lists it takes (into the cache too)
 
 
 def _note_compiling() -> None:
@@ -1263,9 +1286,11 @@ def precompile(
         return False
     # the generic kernel (for the rows the generated one hands on), with inputs typed as the calls'
     kernel, args = _generic_call(kernels, prep, method)
-    if _generic_state(kernel, args) != "ready":
+    make, make_args = _products_call(kernels, prep, method)
+    if _generic_state(kernel, args) != "ready" or _generic_state(make, make_args) != "ready":
         _note_compiling()
     kernel(*args)
+    make(*make_args)
     _generic_ready[method] = True
     return _specialised_args(linkage, prep, method, 1, None, mode="1") is not None
 
