@@ -253,9 +253,11 @@ def test_the_inverse_bound_bounds_the_factors_inverse(seed, rank, m, cond):
     args = (int(p["rank"]), p["col_ptr"], p["ent_row"], lx, y, x)
     kern._inverse_bound(n, *args, ymax, xmax)
     eig = np.linalg.eigvalsh(k)
-    # the true lambda_min is at most eigvalsh's plus its error, a small multiple of u |K|_2 (a bound
-    # that is tight, as it may be on a diagonally dominant K, is met to that rounding only)
-    lam_min = eig[:, 0] + 64.0 * np.finfo(float).eps * eig[:, -1]
+    # the bound is the computed factor's, L L^T = K + E with |E|_2 <= n (n + 1) u |K|_2 (Higham),
+    # so 1 / lambda_min(L L^T) >= 1 / (lambda_min(K) + |E|); and eigvalsh's lambda_min(K) errs by a
+    # small multiple of u |K|_2 (a bound that is tight, as on a diagonally dominant K, is met only
+    # to those roundings)
+    lam_min = eig[:, 0] + (64.0 + rank * (rank + 1)) * np.finfo(float).eps * eig[:, -1]
     assert np.all(ymax[:n] * xmax[:n] * lam_min >= 1.0)
     for i in range(n):
         one = factor_lanes(plan, k[i : i + 1])[0]

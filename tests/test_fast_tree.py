@@ -251,7 +251,9 @@ def test_calls_that_alternate_covariances_and_targets_get_their_own_kept_argumen
     body = models.whole_body()
     sd = np.where(body.is_slide, 20.0, 0.15)
     corr = 0.3 ** np.abs(np.subtract.outer(np.arange(body.dof), np.arange(body.dof)))
-    covs = [np.diag(sd**2), corr * np.outer(sd, sd), np.diag((0.5 * sd) ** 2)]
+    # (three covariances that differ after normalisation too: the kernels see the covariance scaled)
+    uneven = sd * (1.0 + 0.5 * np.sin(np.arange(body.dof)))
+    covs = [np.diag(sd**2), corr * np.outer(sd, sd), np.diag(uneven**2)]
     theta = np.where(body.is_slide, 0.0, 0.2) + rng.normal(0.0, 1.0, (6, body.dof)) * sd
     pts = body.forward(theta + rng.normal(0.0, 0.5, theta.shape) * sd)
     at = body.point_names.index
@@ -259,6 +261,8 @@ def test_calls_that_alternate_covariances_and_targets_get_their_own_kept_argumen
         lambda i: {p: pts[i, at(p)] for p in ("right_hand", "left_hand")},
         lambda i: {"right_ankle": pts[i, at("right_ankle")], "left_heel": {"y": pts[i, at("left_heel"), 1]}},
         lambda i: {p: pts[i, at(p)] for p in ("left_hand", "right_hand", "left_ankle")},
+        # the first one's points, other rows (a partial target): the same points, other constraints
+        lambda i: {"right_hand": {"x": pts[i, at("right_hand"), 0]}, "left_hand": pts[i, at("left_hand")]},
     ]
     for i in range(theta.shape[0]):
         for c, cov in enumerate(covs):
