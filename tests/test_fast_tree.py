@@ -320,7 +320,8 @@ def test_the_exact_kernels_marginal_factor_is_the_conditional_mean(seed, kind, s
     # against the full factor the reference solves with (whose product is the covariance up to the
     # eigen-directions it drops, 1e-12 of the largest: the condition limit's size)
     full = entry.factor
-    np.testing.assert_allclose(full @ full.T, unit, rtol=0, atol=2e-12)
+    top = np.linalg.eigvalsh(unit)[-1]  # (the dropped directions' share is up to 1e-12 of it a term)
+    np.testing.assert_allclose(full @ full.T, unit, rtol=0, atol=2e-12 * max(1.0, top))
     np.testing.assert_allclose(fac[a] @ fac[a].T, full[a] @ full[a].T, rtol=0, atol=1e-13)
     np.testing.assert_allclose(fac[f] @ fac[a].T, full[f] @ full[a].T, rtol=0, atol=1e-13)
     assert np.linalg.matrix_rank(fac[a], tol=1e-9 * np.abs(fac).max()) == rank
