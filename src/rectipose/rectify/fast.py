@@ -732,7 +732,9 @@ def _kernel_args(
         setups = prep.desc.setups
         hit = setups.get(key)
         if hit is None or hit[0] is not prep.cov:  # (the arrays behind the ids live as long as desc)
-            if len(setups) >= 4 * _MAX_COVARIANCES:  # one entry per covariance seen: bounded as their cache
+            # bounded as the covariances' cache (an entry keeps its covariance and lists alive: about
+            # 0.7 MB of arrays on a 56-coordinate body with a full covariance, some shared with others)
+            if len(setups) >= _MAX_COVARIANCES:
                 setups.clear()
             hit = setups[key] = (prep.cov, _generic_setup(kernels, prep, method, dim))
         fixed = hit[1]
