@@ -1821,6 +1821,51 @@ def exact_products(dof, rank, point_idx, slide, moves, l_row, l_col, plan):
 
 
 @njit(cache=_CACHE, fastmath=_FM, _nrt=False)
+def _hessian_times_factor(n, tz, tp_t, tp_h, tp_e, l_val, H, T):
+    """``T = H L`` (``dof x rank``) over the products :func:`_whitening_products` lists, in its order.
+
+    A coordinate that moves no constrained point has a zero row of ``H``; only
+    the entries ``tz`` of ``T`` may be nonzero. One posture in statements (the same bits).
+    """
+    B = BLOCK
+    if n == 1:
+        for i in range(tz.shape[0]):
+            T[tz[i] * B] = 0.0
+        for i in range(tp_t.shape[0]):
+            T[tp_t[i] * B] += H[tp_h[i] * B] * l_val[tp_e[i]]
+        return
+    for i in range(tz.shape[0]):
+        To = T[tz[i] * B :]
+        for b in range(n):
+            To[b] = 0.0
+    for i in range(tp_t.shape[0]):
+        v = l_val[tp_e[i]]
+        To = T[tp_t[i] * B :]
+        Hk = H[tp_h[i] * B :]
+        for b in range(n):
+            To[b] += Hk[b] * v
+
+
+@njit(cache=_CACHE, fastmath=_FM, _nrt=False)
+def _add_factor_times(n, out, hp_t, hp_e, l_val, T, OUT):
+    """``OUT[out[i]] += l_val[hp_e[i]] * T[hp_t[i]]`` in order: the products of ``L^T T`` into ``OUT``.
+
+    ``out``: entries of the dense ``HZ`` (``hp_o``) or of the plan's factor
+    (``hp_c``). One posture in statements (the same bits).
+    """
+    B = BLOCK
+    for i in range(out.shape[0]):
+        v = l_val[hp_e[i]]
+        if n == 1:
+            OUT[out[i] * B] += v * T[hp_t[i] * B]
+            continue
+        Ho = OUT[out[i] * B :]
+        Tk = T[hp_t[i] * B :]
+        for b in range(n):
+            Ho[b] += v * Tk[b]
+
+
+@njit(cache=_CACHE, fastmath=_FM, _nrt=False)
 def _lagrangian_hessian_one(
     dof, rank, H, tz, tp_t, tp_h, tp_e, hp_o, hp_t, hp_e, l_row, l_val, l_diag, T, HZ
 ):
@@ -1837,15 +1882,11 @@ def _lagrangian_hessian_one(
                 HZ[(r * rank + s2) * B] = (vr * l_val[s2]) * H[(kr * dof + l_row[s2]) * B]
             HZ[(r * rank + r) * B] = 1.0 + HZ[(r * rank + r) * B]
     else:
-        for i in range(tz.shape[0]):
-            T[tz[i] * B] = 0.0
-        for i in range(tp_t.shape[0]):
-            T[tp_t[i] * B] += H[tp_h[i] * B] * l_val[tp_e[i]]
+        _hessian_times_factor(1, tz, tp_t, tp_h, tp_e, l_val, H, T)
         for r in range(rank):
             for s in range(r + 1):
                 HZ[(r * rank + s) * B] = 0.0
-        for i in range(hp_o.shape[0]):
-            HZ[hp_o[i] * B] += l_val[hp_e[i]] * T[hp_t[i] * B]
+        _add_factor_times(1, hp_o, hp_t, hp_e, l_val, T, HZ)
         for r in range(rank):
             HZ[(r * rank + r) * B] = 1.0 + HZ[(r * rank + r) * B]
     for r in range(rank):
@@ -1889,30 +1930,14 @@ def _lagrangian_hessian(n, dof, rank, H, tz, tp_t, tp_h, tp_e, hp_o, hp_t, hp_e,
                 for b in range(n):
                     Ho[b] = Ht[b]
         return
-    # T = H L (dof x rank); a coordinate that moves no constrained point has a zero row of H
-    # (the products in the lists of :func:`_whitening_products`, in its order)
-    for i in range(tz.shape[0]):
-        To = T[tz[i] * B :]
-        for b in range(n):
-            To[b] = 0.0
-    for i in range(tp_t.shape[0]):
-        v = l_val[tp_e[i]]
-        To = T[tp_t[i] * B :]
-        Hk = H[tp_h[i] * B :]
-        for b in range(n):
-            To[b] += Hk[b] * v
+    _hessian_times_factor(n, tz, tp_t, tp_h, tp_e, l_val, H, T)
     # the lower triangle of L^T T, mirrored (HZ is symmetric: half the products)
     for r in range(rank):
         for s in range(r + 1):
             Ho = HZ[(r * rank + s) * B :]
             for b in range(n):
                 Ho[b] = 0.0
-    for i in range(hp_o.shape[0]):
-        v = l_val[hp_e[i]]
-        Ho = HZ[hp_o[i] * B :]
-        Tk = T[hp_t[i] * B :]
-        for b in range(n):
-            Ho[b] += v * Tk[b]
+    _add_factor_times(n, hp_o, hp_t, hp_e, l_val, T, HZ)
     for r in range(rank):
         Ho = HZ[(r * rank + r) * B :]
         for b in range(n):
@@ -1957,33 +1982,9 @@ def _packed_hessian(
             for b in range(n):
                 Ho[b] = v * Hk[b]
     else:
-        # T = H L (dof x rank), as _lagrangian_hessian
-        for i in range(tz.shape[0]):
-            To = T[tz[i] * B :]
-            for b in range(n):
-                To[b] = 0.0
-        for i in range(tp_t.shape[0]):
-            v = l_val[tp_e[i]]
-            if n == 1:
-                T[tp_t[i] * B] += H[tp_h[i] * B] * v
-                continue
-            To = T[tp_t[i] * B :]
-            Hk = H[tp_h[i] * B :]
-            for b in range(n):
-                To[b] += Hk[b] * v
-        for e in range(nnz):
-            Ho = HK[e * B :]
-            for b in range(n):
-                Ho[b] = 0.0
-        for i in range(hp_c.shape[0]):
-            v = l_val[hp_e[i]]
-            if n == 1:
-                HK[hp_c[i] * B] += v * T[hp_t[i] * B]
-                continue
-            Ho = HK[hp_c[i] * B :]
-            Tk = T[hp_t[i] * B :]
-            for b in range(n):
-                Ho[b] += v * Tk[b]
+        _hessian_times_factor(n, tz, tp_t, tp_h, tp_e, l_val, H, T)
+        _fill_rows(n, nnz, HK, 0.0)
+        _add_factor_times(n, hp_c, hp_t, hp_e, l_val, T, HK)
     for p in range(rank):
         Ho = HK[col_ptr[p] * B :]  # the diagonal entry of column p
         for b in range(n):
@@ -1995,10 +1996,7 @@ def _unpack_hessian(n, rank, plan, HK, HZ):
     """The dense ``HZ`` (both triangles, zero off the pattern) from :func:`_packed_hessian`'s ``HK``."""
     B = BLOCK
     ent_src = _plan_array(plan, 3)
-    for r in range(rank * rank):
-        Ho = HZ[r * B :]
-        for b in range(n):
-            Ho[b] = 0.0
+    _fill_rows(n, rank * rank, HZ, 0.0)
     for e in range(ent_src.shape[0]):
         ga = ent_src[e] // rank
         gb = ent_src[e] - ga * rank
@@ -2782,35 +2780,16 @@ def _augmented_step(
         Gq = GR[(q * m + q) * B :]
         for b in range(na):
             ACC[b] += Gq[b]
-    # (in the order of the entries, the diagonal of each column first, weight 1, then the others,
-    # weight 2; where a column has several, four a pass: the same sums, a quarter of the stores)
+    # (the diagonal of each column weight 1, the others 2)
     for p in range(rank):
-        e0 = col_ptr[p]
-        e1 = col_ptr[p + 1]
-        if na == 1:  # (one posture: statements, not loops; the same bits)
-            acc = SHF[0]
-            for e in range(e0, e1):
-                h = HK[e * B]
-                acc += (1.0 if e == e0 else 2.0) * (h * h)
-            SHF[0] = acc
-            continue
-        He = HK[e0 * B :]
-        for b in range(na):
-            SHF[b] += 1.0 * (He[b] * He[b])
-        e = e0 + 1
-        while e + 4 <= e1:
-            H0, H1 = HK[e * B :], HK[(e + 1) * B :]
-            H2, H3 = HK[(e + 2) * B :], HK[(e + 3) * B :]
-            for b in range(na):
-                SHF[b] = (
-                    ((SHF[b] + 2.0 * (H0[b] * H0[b])) + 2.0 * (H1[b] * H1[b])) + 2.0 * (H2[b] * H2[b])
-                ) + 2.0 * (H3[b] * H3[b])
-            e += 4
-        while e < e1:
+        for e in range(col_ptr[p], col_ptr[p + 1]):
+            w = 1.0 if e == col_ptr[p] else 2.0
+            if na == 1:  # (one posture: a statement, not a loop; the same bits)
+                SHF[0] += w * (HK[e * B] * HK[e * B])
+                continue
             He = HK[e * B :]
             for b in range(na):
-                SHF[b] += 2.0 * (He[b] * He[b])
-            e += 1
+                SHF[b] += w * (He[b] * He[b])
     for b in range(na):
         norm = math.sqrt(SHF[b]) + RHO[b] * ACC[b]  # >= |K|_2
         SHF[b] = _CONVEX_EIG + _CONVEX_MARGIN * (1.0 + math.sqrt(SHF[b])) + rounding * norm
