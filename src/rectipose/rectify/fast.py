@@ -767,14 +767,13 @@ def _generic_setup(kernels: Any, prep: _Prepared, method: str, dim: int, typed_o
         prep.rows,
         dim,
     )
+    factor = () if method == "paper" else _exact_factor(prep)
     if typed_only:
         products: tuple = (_NO_PLAN, _NO_PLAN, np.zeros(0)) if method == "paper" else (_NO_PLAN,) * 13
     else:
-        make, args = _products_call(kernels, prep, method)
+        make, args = _products_call(kernels, prep, method, factor)
         products = make(*args)
-    if method == "paper":
-        return (cov.cov, cov.diagonal, *cov.white_nonzeros, *shared, *products)
-    return (*_exact_factor(prep), cov.cov, cov.diagonal, *cov.white_nonzeros, *shared, *products)
+    return (*factor, cov.cov, cov.diagonal, *cov.white_nonzeros, *shared, *products)
 
 
 def _exact_factor(prep: _Prepared) -> tuple:
@@ -795,10 +794,11 @@ def _exact_factor(prep: _Prepared) -> tuple:
     return (rank, *nonzeros, diagonal, certify, plan)
 
 
-def _products_call(kernels: Any, prep: _Prepared, method: str) -> tuple[Any, tuple]:
+def _products_call(kernels: Any, prep: _Prepared, method: str, factor: tuple = ()) -> tuple[Any, tuple]:
     """The compiled function making the lists of products for the generic kernel, and its arguments.
 
-    :func:`._kernels.paper_products` or :func:`._kernels.exact_products`.
+    :func:`._kernels.paper_products` or :func:`._kernels.exact_products`;
+    ``factor``: :func:`_exact_factor`'s, where the caller has it.
     """
     desc = prep.desc
     dof = desc.moves.shape[1]
@@ -811,7 +811,7 @@ def _products_call(kernels: Any, prep: _Prepared, method: str) -> tuple[Any, tup
             desc.moves,
             prep.cov.cov,
         )
-    rank, l_row, l_col, _, _, _, plan = _exact_factor(prep)
+    rank, l_row, l_col, _, _, _, plan = factor or _exact_factor(prep)
     return kernels.exact_products, (dof, rank, prep.point_idx, desc.slide, desc.moves, l_row, l_col, plan)
 
 
